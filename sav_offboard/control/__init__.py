@@ -1,0 +1,1 @@
+"""Controllers: NMPC (acados, CasADi), DOMPC, and a PID baseline."""

@@ -1,0 +1,1 @@
+"""The flight-controller link: MAVLink over pymavlink, with one flavour per autopilot."""

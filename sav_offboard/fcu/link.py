@@ -1,0 +1,294 @@
+"""The flight-controller link: newest samples, commands with acks, parameters.
+
+Over a ``MavConnection`` (``sav_offboard.mavconn``) this keeps the newest sample of each
+message the daemon needs in a "latest value" slot, turns COMMAND_ACK and PARAM_VALUE into
+awaited results with retries and timeouts, and learns the autopilot (and so its flavour)
+from the heartbeat.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from sav_offboard.fcu.flavour import MAV_MODE_FLAG_SAFETY_ARMED, Flavour, flavour_for
+from sav_offboard.frames import FloatArray
+from sav_offboard.mavconn import LinkCounters, MavConnection, mavutil
+
+mavlink = mavutil.mavlink
+log = logging.getLogger(__name__)
+
+MAV_COMP_ID_AUTOPILOT1 = 1
+
+
+class FcuError(RuntimeError):
+    """A command or request the flight controller did not answer or refused."""
+
+
+@dataclass
+class Sample:
+    """A value and when it arrived (local monotonic seconds) and was taken (FCU seconds)."""
+
+    value: Any
+    t_local_s: float
+    t_fcu_s: float
+
+
+@dataclass
+class VehicleTelemetry:
+    """The newest of each message the daemon reads, with arrival times."""
+
+    heartbeat: Sample | None = None
+    attitude_q: Sample | None = None
+    local_position: Sample | None = None
+    imu_a_frd: Sample | None = None
+    landed_state: Sample | None = None
+    sys_status: Sample | None = None
+    battery: Sample | None = None
+    statustext: list[str] = field(default_factory=list)
+
+    @property
+    def armed(self) -> bool:
+        hb = self.heartbeat
+        return bool(hb is not None and hb.value.base_mode & MAV_MODE_FLAG_SAFETY_ARMED)
+
+    @property
+    def custom_mode(self) -> int | None:
+        hb = self.heartbeat
+        return None if hb is None else int(hb.value.custom_mode)
+
+
+class FcuLink:
+    """A MAVLink connection to one flight controller.
+
+    url: a pymavlink connection string. source ids default to the vehicle's system id 1
+    and MAV_COMP_ID_ONBOARD_COMPUTER (191): PX4 only counts an onboard controller's
+    heartbeat if its system id is the vehicle's. ``on_packet(bytes, sent)`` sees every
+    packet both ways (the flight log's tlog).
+    """
+
+    def __init__(
+        self,
+        url: str,
+        *,
+        source_system: int = 1,
+        source_component: int = 191,
+        target_system: int = 1,
+        on_packet: Callable[[bytes, bool], None] | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.target_system = target_system
+        self.telemetry = VehicleTelemetry()
+        self.flavour: Flavour | None = None
+        self.acks_unmatched = 0
+        self.connection = MavConnection(
+            url,
+            self._handle,
+            source_system=source_system,
+            source_component=source_component,
+            on_packet=on_packet,
+        )
+        self._clock = clock
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._ack_waiters: dict[int, asyncio.Future[int]] = {}
+        self._param_waiters: dict[str, asyncio.Future[tuple[float, int]]] = {}
+        self._message_waiters: list[tuple[str, asyncio.Future[Any]]] = []
+        self._listeners: list[Callable[[Any], None]] = []
+
+    @property
+    def counters(self) -> LinkCounters:
+        return self.connection.counters
+
+    @property
+    def mav(self) -> Any:
+        """pymavlink's encoder of this link (``mav.xxx_send(...)``)."""
+        return self.connection.mav
+
+    def open(self) -> None:
+        """Open the connection and start reading it on the running loop."""
+        self._loop = asyncio.get_running_loop()
+        self.connection.open()
+
+    def close(self) -> None:
+        """Stop reading and close; pending requests fail with FcuError."""
+        self.connection.close()
+        pending: list[asyncio.Future[Any]] = [*self._ack_waiters.values()]
+        pending += self._param_waiters.values()
+        for fut in pending:
+            if not fut.done():
+                fut.set_exception(FcuError("link closed"))
+
+    def add_listener(self, callback: Callable[[Any], None]) -> None:
+        """Call ``callback(msg)`` for every message from the flight controller."""
+        self._listeners.append(callback)
+
+    # -- receiving --------------------------------------------------------------
+    def _handle(self, msg: Any) -> None:
+        if msg.get_srcSystem() != self.target_system:
+            self.counters.foreign += 1
+            return
+        mtype = msg.get_type()
+        now = self._clock()
+        tel = self.telemetry
+        if mtype == "HEARTBEAT":
+            if msg.get_srcComponent() != MAV_COMP_ID_AUTOPILOT1:
+                return
+            if self.flavour is None:
+                try:
+                    self.flavour = flavour_for(msg.autopilot)
+                except ValueError as exc:
+                    log.error("fcu link: %s", exc)
+                    return
+            tel.heartbeat = Sample(msg, now, math.nan)
+        elif mtype == "ATTITUDE_QUATERNION":
+            q = np.array([msg.q1, msg.q2, msg.q3, msg.q4])
+            tel.attitude_q = Sample(q, now, msg.time_boot_ms * 1e-3)
+        elif mtype == "LOCAL_POSITION_NED":
+            pv = np.array([msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz])
+            tel.local_position = Sample(pv, now, msg.time_boot_ms * 1e-3)
+        elif mtype == "HIGHRES_IMU":
+            a = np.array([msg.xacc, msg.yacc, msg.zacc])
+            tel.imu_a_frd = Sample(a, now, msg.time_usec * 1e-6)
+        elif mtype == "EXTENDED_SYS_STATE":
+            tel.landed_state = Sample(int(msg.landed_state), now, math.nan)
+        elif mtype == "SYS_STATUS":
+            tel.sys_status = Sample(msg, now, math.nan)
+        elif mtype == "BATTERY_STATUS":
+            tel.battery = Sample(msg, now, math.nan)
+        elif mtype == "STATUSTEXT":
+            text = str(msg.text).rstrip("\0")
+            tel.statustext = [*tel.statustext[-19:], text]
+            log.info("fcu: %s", text)
+        elif mtype == "COMMAND_ACK":
+            fut = self._ack_waiters.get(int(msg.command))
+            if fut is None or fut.done():
+                self.acks_unmatched += 1
+            else:
+                fut.set_result(int(msg.result))
+        elif mtype == "PARAM_VALUE":
+            name = str(msg.param_id).rstrip("\0")
+            pfut = self._param_waiters.get(name)
+            if pfut is not None and not pfut.done():
+                pfut.set_result((float(msg.param_value), int(msg.param_type)))
+        for want, mfut in list(self._message_waiters):
+            if want == mtype and not mfut.done():
+                mfut.set_result(msg)
+        for listener in self._listeners:
+            listener(msg)
+
+    # -- sending ----------------------------------------------------------------
+    def send_heartbeat(self) -> None:
+        """The companion computer's 1 Hz heartbeat (MAV_TYPE_ONBOARD_CONTROLLER)."""
+        self.mav.heartbeat_send(
+            mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
+            mavlink.MAV_AUTOPILOT_INVALID,
+            0,
+            0,
+            mavlink.MAV_STATE_ACTIVE,
+        )
+
+    def send_attitude_target(
+        self, time_boot_ms: int, q_ned_frd: FloatArray, thrust_norm: float
+    ) -> None:
+        """SET_ATTITUDE_TARGET with an attitude (4,), w first, and scalar normalised thrust.
+
+        Body rates ignored (type_mask 7): PX4 and ArduPilot then track the attitude. The
+        scalar thrust, not thrust_body: pymavlink's common dialect lacks that extension.
+        """
+        self.mav.set_attitude_target_send(
+            int(time_boot_ms) & 0xFFFFFFFF,
+            self.target_system,
+            MAV_COMP_ID_AUTOPILOT1,
+            0b0000_0111,
+            [float(v) for v in q_ned_frd],
+            0.0,
+            0.0,
+            0.0,
+            float(min(1.0, max(0.0, thrust_norm))),
+        )
+
+    def send_vision_position(
+        self, t_usec: int, p_ned: FloatArray, roll_rad: float, pitch_rad: float, yaw_rad: float
+    ) -> None:
+        """VISION_POSITION_ESTIMATE (what EKF2 fuses as external vision): m, rad, NED."""
+        self.mav.vision_position_estimate_send(
+            int(t_usec),
+            float(p_ned[0]),
+            float(p_ned[1]),
+            float(p_ned[2]),
+            float(roll_rad),
+            float(pitch_rad),
+            float(yaw_rad),
+        )
+
+    def send_command(self, command: int, *params: float) -> None:
+        """COMMAND_LONG to the autopilot with up to 7 parameters, no wait."""
+        p = [float(v) for v in params] + [0.0] * (7 - len(params))
+        self.mav.command_long_send(self.target_system, MAV_COMP_ID_AUTOPILOT1, command, 0, *p)
+
+    async def command(
+        self, command: int, *params: float, timeout_s: float = 1.0, retries: int = 3
+    ) -> int:
+        """Send a COMMAND_LONG and return the MAV_RESULT of its COMMAND_ACK.
+
+        Retries a lost command ``retries`` times; raises FcuError when no ack comes.
+        """
+        assert self._loop is not None
+        for attempt in range(retries + 1):
+            fut: asyncio.Future[int] = self._loop.create_future()
+            self._ack_waiters[command] = fut
+            self.send_command(command, *params)
+            try:
+                return await asyncio.wait_for(fut, timeout_s)
+            except TimeoutError:
+                log.info("fcu link: no ack for command %d (try %d)", command, attempt + 1)
+            finally:
+                self._ack_waiters.pop(command, None)
+        raise FcuError(f"command {command}: no COMMAND_ACK after {retries + 1} tries")
+
+    async def read_param(self, name: str, timeout_s: float = 1.0, retries: int = 3) -> float:
+        """PARAM_REQUEST_READ by name; the value decoded with the autopilot's encoding."""
+        assert self._loop is not None
+        for _ in range(retries + 1):
+            fut: asyncio.Future[tuple[float, int]] = self._loop.create_future()
+            self._param_waiters[name] = fut
+            self.mav.param_request_read_send(
+                self.target_system, MAV_COMP_ID_AUTOPILOT1, name.encode(), -1
+            )
+            try:
+                raw, ptype = await asyncio.wait_for(fut, timeout_s)
+            except TimeoutError:
+                continue
+            finally:
+                self._param_waiters.pop(name, None)
+            if self.flavour is None:
+                raise FcuError(f"parameter {name}: autopilot not identified yet")
+            return self.flavour.decode_param(raw, ptype)
+        raise FcuError(f"parameter {name}: no PARAM_VALUE after {retries + 1} tries")
+
+    async def wait_message(self, mtype: str, timeout_s: float) -> Any:
+        """The next message of type ``mtype``; raises FcuError on timeout."""
+        assert self._loop is not None
+        fut: asyncio.Future[Any] = self._loop.create_future()
+        entry = (mtype, fut)
+        self._message_waiters.append(entry)
+        try:
+            return await asyncio.wait_for(fut, timeout_s)
+        except TimeoutError as exc:
+            raise FcuError(f"no {mtype} within {timeout_s:.1f} s") from exc
+        finally:
+            self._message_waiters.remove(entry)
+
+    async def set_message_rate(self, message_id: int, rate_hz: float) -> int:
+        """MAV_CMD_SET_MESSAGE_INTERVAL; returns the MAV_RESULT."""
+        interval_us = 1e6 / rate_hz if rate_hz > 0 else -1.0
+        return await self.command(
+            mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, float(message_id), interval_us
+        )

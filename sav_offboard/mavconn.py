@@ -1,0 +1,131 @@
+"""A MAVLink connection read by the asyncio loop: pymavlink underneath, a callback on top.
+
+pymavlink does the URLs (``udpin:``, ``udpout:``, ``tcp:``, ``serial:`` ...), framing and
+packing. This adds what a 100 Hz daemon needs: reading as a reader callback on the
+connection's file descriptor (never a blocking call), bad bytes dropped and counted, and
+every packet both ways handed to ``on_packet`` (the flight log's tlog).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+os.environ.setdefault("MAVLINK20", "1")  # extension fields need MAVLink 2; set before import
+
+from pymavlink import mavutil
+
+log = logging.getLogger(__name__)
+
+# Bounded so that a flood on one link cannot starve the control loop.
+_MAX_MESSAGES_PER_READ = 256
+
+
+class LinkError(RuntimeError):
+    """A MAVLink connection that could not be opened or is not open."""
+
+
+@dataclass
+class LinkCounters:
+    """What a connection received, sent and dropped."""
+
+    received: int = 0
+    bad_data: int = 0
+    foreign: int = 0
+    sent: int = 0
+    read_errors: int = 0
+
+
+class MavConnection:
+    """One MAVLink connection; ``on_message(msg)`` for every good message received.
+
+    source ids default to the vehicle's system id 1 and MAV_COMP_ID_ONBOARD_COMPUTER (191).
+    """
+
+    def __init__(
+        self,
+        url: str,
+        on_message: Callable[[Any], None],
+        *,
+        source_system: int = 1,
+        source_component: int = 191,
+        on_packet: Callable[[bytes, bool], None] | None = None,
+    ) -> None:
+        self.url = url
+        self.counters = LinkCounters()
+        self._on_message = on_message
+        self._on_packet = on_packet
+        self._source = (source_system, source_component)
+        self._conn: Any = None
+        self._loop: asyncio.AbstractEventLoop | None = None
+
+    @property
+    def is_open(self) -> bool:
+        return self._conn is not None
+
+    def open(self) -> None:
+        """Open the connection and start reading it on the running loop."""
+        self._loop = asyncio.get_running_loop()
+        try:
+            conn = mavutil.mavlink_connection(
+                self.url, source_system=self._source[0], source_component=self._source[1]
+            )
+        except (OSError, ValueError) as exc:
+            raise LinkError(f"{self.url}: cannot open: {exc}") from exc
+        conn.mav.robust_parsing = True  # bad bytes become BAD_DATA, counted, never raised
+        conn.mav.send_callback = self._sent
+        if conn.fd is None:
+            conn.close()
+            raise LinkError(f"{self.url}: this connection has no file descriptor to read")
+        self._conn = conn
+        self._loop.add_reader(conn.fd, self.read_available)
+
+    def close(self) -> None:
+        """Stop reading and close the connection."""
+        conn, self._conn = self._conn, None
+        if conn is None:
+            return
+        if self._loop is not None:
+            self._loop.remove_reader(conn.fd)
+        conn.close()
+
+    @property
+    def mav(self) -> Any:
+        """pymavlink's MAVLink encoder of this connection (``mav.xxx_send(...)``)."""
+        if self._conn is None:
+            raise LinkError(f"{self.url}: not open")
+        return self._conn.mav
+
+    def _sent(self, msg: Any, *_: object) -> None:
+        self.counters.sent += 1
+        if self._on_packet is not None:
+            self._on_packet(bytes(msg.get_msgbuf()), True)
+
+    def read_available(self) -> int:
+        """Read and dispatch what has arrived, without blocking; returns how many."""
+        conn = self._conn
+        if conn is None:
+            return 0
+        count = 0
+        for _ in range(_MAX_MESSAGES_PER_READ):
+            try:
+                msg = conn.recv_msg()
+            except (OSError, ValueError) as exc:  # a port gone away, a broken frame
+                self.counters.read_errors += 1
+                log.warning("%s: read failed: %s", self.url, exc)
+                break
+            if msg is None:
+                break
+            if msg.get_type() == "BAD_DATA":
+                self.counters.bad_data += 1
+                continue
+            self.counters.received += 1
+            count += 1
+            if self._on_packet is not None:
+                self._on_packet(bytes(msg.get_msgbuf()), False)
+            self._on_message(msg)
+        return count

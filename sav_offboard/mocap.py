@@ -1,0 +1,68 @@
+"""Motion capture in: the newest pose from a mocap bridge over MAVLink.
+
+A bridge (VRPN / NatNet to MAVLink, or the SITL's mocap source) sends ATT_POS_MOCAP or
+ODOMETRY. This keeps the newest pose in a "latest value" slot; staleness is judged by the
+caller's clock (``age_s(now)``), so the same code serves real time and simulated time.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from sav_offboard.frames import FloatArray
+from sav_offboard.mavconn import MavConnection
+
+# ODOMETRY frames a pose in a local NED world can come in (MAV_FRAME values).
+_NED_FRAMES = frozenset({1, 20})  # MAV_FRAME_LOCAL_NED, MAV_FRAME_LOCAL_FRD
+
+
+@dataclass(frozen=True)
+class MocapPose:
+    """One mocap sample: p_ned (3,) m, q_ned_frd (4,) w first, the bridge's time stamp
+    t_source_s (s) and its arrival time t_local_s on the daemon's clock (s)."""
+
+    p_ned: FloatArray
+    q_ned_frd: FloatArray
+    t_source_s: float
+    t_local_s: float
+
+
+class MocapInput:
+    """The mocap link: ``latest`` pose, ``age_s(now)``, and counts of rejected samples."""
+
+    def __init__(self, url: str, clock: Callable[[], float]) -> None:
+        self.latest: MocapPose | None = None
+        self.rejected = 0
+        self._clock = clock
+        self.connection = MavConnection(url, self._handle)
+
+    def open(self) -> None:
+        self.connection.open()
+
+    def close(self) -> None:
+        self.connection.close()
+
+    def age_s(self, now_s: float) -> float:
+        """Seconds since the newest pose arrived (inf before the first)."""
+        return math.inf if self.latest is None else now_s - self.latest.t_local_s
+
+    def _handle(self, msg: Any) -> None:
+        mtype = msg.get_type()
+        pose_message = mtype == "ATT_POS_MOCAP" or (
+            mtype == "ODOMETRY" and msg.frame_id in _NED_FRAMES
+        )
+        if not pose_message:
+            return
+        t_source_s = msg.time_usec * 1e-6
+        p_ned = np.array((msg.x, msg.y, msg.z), dtype=np.float64)
+        q = np.array(msg.q, dtype=np.float64)
+        q_norm = float(np.linalg.norm(q))
+        if not (np.all(np.isfinite(p_ned)) and math.isfinite(q_norm) and abs(q_norm - 1) < 0.01):
+            self.rejected += 1
+            return
+        self.latest = MocapPose(p_ned, q / q_norm, t_source_s, self._clock())
