@@ -23,7 +23,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, ClassVar, Self
 
 import numpy as np
@@ -489,6 +489,15 @@ class CoreConfig:
                 raise ConfigError(
                     "hover_thrust_norm", f"differs from vehicle.hover_thrust_norm ({hover})", name
                 )
+
+    def with_hover_thrust(self, hover_thrust_norm: float) -> CoreConfig:
+        """The same configuration with another hover thrust (normalised), in every section
+        that uses it (e.g. the value read from the FCU's parameter at start-up)."""
+        changes: dict[str, Any] = {
+            name: replace(getattr(self, name), hover_thrust_norm=hover_thrust_norm)
+            for name in ("vehicle", *_HOVER_SECTIONS)
+        }
+        return replace(self, **changes)
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any] | None, where: str = "") -> CoreConfig:

@@ -1,0 +1,84 @@
+# sav-offboard: the packaged default configuration, for the built-in SITL.
+# Every key is described in docs/config.md. Units are in the key names; angles in degrees.
+# Positions are absolute in the mocap / FCU local NED frame: an altitude a means z = -a.
+version: 1
+
+fcu:
+  url: udpin:0.0.0.0:14540      # PX4 (and the SITL) send the onboard link to 14540
+  sysid: 1                      # the vehicle's system id (PX4 ignores other onboard ids)
+  compid: 191                   # MAV_COMP_ID_ONBOARD_COMPUTER
+  target_sysid: 1
+  autopilot: auto               # auto | px4 | ardupilot
+  hover_thrust: from_fcu        # read MPC_THR_HOVER / MOT_THST_HOVER, or a number 0.05..0.95
+  hover_thrust_fallback: 0.31
+  heartbeat_timeout_s: 1.5
+
+mocap:
+  url: udpin:0.0.0.0:14560      # the mocap bridge (the SITL's mocap source) sends here
+  stale_s: 0.5                  # older pose: mocap lost (hold, then land)
+  forward_to_fcu: true          # also feed it to the FCU's EKF as vision
+
+gripper:
+  port: /tmp/sav-gripper        # the SITL's pty symlink
+  baud: 115200
+  timeout_s: 0.5
+  status_stale_s: 1.0
+  pwm: {rest_us: 800, open_us: 1200, closed_us: 1600}
+
+control:
+  controller: dompc             # dompc | nmpc | pid
+  rate_hz: 100
+  idle_thrust_norm: 0.05
+  vehicle: {mass_kg: 1.002}
+  observer: {}                  # the paper's covariances (docs/design.md)
+  nmpc: {backend: acados}       # acados | casadi
+  pid: {}
+
+mission:
+  kind: hover                   # grasp | hover | trajectory (the SITL's default scenario hovers)
+  reference:
+    transit_speed_m_s: 0.5      # average speed of point-to-point moves
+    yaw_deg: 0.0
+    circle_center_ne_m: [0.0, 0.0]
+    circle_radius_m: 1.8        # the paper's observer test: r 1.8 m, 2 m/s, 1 m
+    circle_speed_m_s: 2.0
+    circle_altitude_m: 1.0
+    circle_ramp_s: 3.0
+    circle_laps: 3.0
+  tolerance: {position_m: 0.15, speed_m_s: 0.2, settle_timeout_s: 15.0}
+  preflight: {settle_s: 1.0, timeout_s: 120.0}
+  arming: {stream_lead_s: 0.5, timeout_s: 15.0}
+  takeoff: {altitude_m: 1.0, speed_m_s: 0.3}
+  hover: {duration_s: 20.0}     # at takeoff.altitude_m above the take-off point
+  trajectory: {shape: circle}
+  grasp:
+    object_ne_m: [1.5, 0.0]       # the SITL's grasp-* scenarios: on a 0.40 m table
+    approach_altitude_m: 1.0
+    grasp_altitude_m: 0.415
+    descend_speed_m_s: 0.2
+    hold_s: 5.0                 # at least 5 s: inflation takes seconds
+    ack_timeout_s: 3.0
+    confirm_pressure_kpa: 45.0  # the fingers grip firmly from about 45 kPa
+    confirm_added_mass_m_s2: null
+    confirm_timeout_s: 5.0
+    lift_altitude_m: 1.0
+    dropoff_ne_m: [3.5, 0.0]
+    release_altitude_m: 1.0
+    release_hold_s: 3.0
+  return_to: {ne_m: null, altitude_m: 1.0}   # null: back above the take-off point
+  land:
+    speed_m_s: 0.3
+    sink_m: 0.2
+    touchdown_height_m: 0.1
+    touchdown_speed_m_s: 0.1
+    touchdown_s: 1.0
+    timeout_s: 10.0
+  disarm: {timeout_s: 5.0}
+  failsafe:
+    mocap_hold_s: 2.0
+    mocap_recover_s: 0.5
+    solver_fail_max_s: 0.5
+
+log:
+  dir: logs
+  enabled: true

@@ -1,0 +1,612 @@
+"""The grasp mission as a pure transition function (no clock, no I/O).
+
+``Mission(config).step(t_s, inputs) -> MissionOutput``: the daemon passes its time and
+what it knows (estimate, link and health facts, gripper acknowledgements), and gets the
+reference to fly, what to command, the gripper pulse width, requests to the FCU and the
+failsafe raised, if any. The types are in ``sav_offboard.mission_types``.
+
+Plan (kind ``grasp``, paper section IV-A3): PREFLIGHT -> ARMING -> TAKEOFF ->
+GOTO_OBJECT -> DESCEND -> GRASP (inflate, hold >= 5 s, confirm by pressure) -> LIFT
+(optionally confirm by the observer's added-mass estimate) -> TRANSPORT -> RELEASE ->
+RETURN -> LAND -> DISARM -> DONE. Kind ``hover``: TAKEOFF -> HOVER -> LAND; kind
+``trajectory``: TAKEOFF -> GOTO_START -> TRAJECTORY -> RETURN -> LAND. The observer's
+output is not applied on the ground, in TAKEOFF and in LAND.
+
+Failsafes, checked every step before the state's own logic, first match wins:
+FCU link lost -> ABORTED (stop commanding; the FCU's own failsafe acts). Disarmed in the
+air -> ABORTED. Left offboard -> ABORTED (never fight the pilot). Shutdown -> LAND. Solver
+failed -> LAND on the controller's safe command; still failing after
+``solver_fail_max_s`` -> FCU_LAND. FCU estimator lost -> LAND. Mocap older than
+``mocap_stale_s`` -> HOLD on the FCU's estimate, resume the interrupted state when it is
+back for ``mocap_recover_s``, land after ``mocap_hold_s``. Gripper lost before the grasp
+is made -> the grasp is abandoned (gripper open, RETURN). LAND itself carries on through
+mocap, estimator and gripper losses.
+
+Each reason is raised once per mission (MOCAP_LOST: once per loss), in
+``MissionOutput.failsafe`` on the step it acts.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+
+import numpy as np
+
+from sav_offboard.control.reference import (
+    Circle,
+    Hold,
+    Line,
+    MinJerk,
+    Reference,
+    Sequence,
+    circle_from_config,
+)
+from sav_offboard.frames import FloatArray
+from sav_offboard.mission_types import (
+    CommandMode,
+    FailsafeReason,
+    MissionConfig,
+    MissionInputs,
+    MissionKind,
+    MissionOutput,
+    MissionState,
+)
+
+S = MissionState
+
+_AIRBORNE = frozenset({
+    S.TAKEOFF, S.GOTO_OBJECT, S.DESCEND, S.GRASP, S.LIFT, S.TRANSPORT, S.RELEASE, S.HOVER,
+    S.GOTO_START, S.TRAJECTORY, S.RETURN, S.HOLD, S.LAND,
+})  # fmt: skip
+_OBSERVER_ON = frozenset({
+    S.GOTO_OBJECT, S.DESCEND, S.GRASP, S.LIFT, S.TRANSPORT, S.RELEASE, S.HOVER,
+    S.GOTO_START, S.TRAJECTORY, S.RETURN,
+})  # fmt: skip
+_BEFORE_GRASP = frozenset({S.GOTO_OBJECT, S.DESCEND, S.GRASP})
+_CARRYING = frozenset({S.LIFT, S.TRANSPORT, S.RELEASE})
+_TERMINAL = frozenset({S.DONE, S.ABORTED})
+_PER_EPISODE = frozenset({FailsafeReason.MOCAP_LOST})
+
+_MIN_MOVE_M = 1e-3
+"""Moves shorter than this are a hold (a MinJerk needs two distinct points)."""
+
+
+class Mission:
+    """The mission state machine. Call ``step`` at every control tick."""
+
+    def __init__(self, config: MissionConfig) -> None:
+        self.config = config
+        cfg = config
+        self._yaw_rad = cfg.reference.yaw_rad
+        self._circle: Circle | None = (
+            circle_from_config(cfg.reference) if cfg.kind is MissionKind.TRAJECTORY else None
+        )
+        self._state = S.PREFLIGHT
+        self._t_s = math.nan
+        self._entered_t_s = math.nan
+        self._started_t_s = math.nan
+        self._in: MissionInputs | None = None
+        self._ref: Reference | None = None
+        self._target: FloatArray | None = None
+        self._move_end_t_s = math.nan
+        self._home_p_ned: FloatArray | None = None
+        self._last_good_p_ned: FloatArray | None = None
+        self._gripper_us = (
+            cfg.gripper_pwm.open_us if cfg.kind is MissionKind.GRASP else cfg.gripper_pwm.rest_us
+        )
+        self._since_t_s: float | None = None  # the current state's "condition holds" timer
+        self._ack_t_s: float | None = None
+        self._arrived_t_s: float | None = None
+        self._offboard_seen = False
+        self._solver_bad_since_t_s: float | None = None
+        self._resume: MissionState | None = None
+        self._abandoned = False
+        self._reported: set[FailsafeReason] = set()
+        self._events: list[FailsafeReason] = []
+        self._active: FailsafeReason | None = None
+        self._waiting: tuple[str, ...] = ()
+        self._requests: dict[str, bool] = {}
+        self._handlers: dict[MissionState, Callable[[MissionInputs], None]] = {
+            S.PREFLIGHT: self._preflight, S.ARMING: self._arming, S.TAKEOFF: self._takeoff,
+            S.GOTO_OBJECT: self._goto_object, S.DESCEND: self._descend, S.GRASP: self._grasp,
+            S.LIFT: self._lift, S.TRANSPORT: self._transport, S.RELEASE: self._release,
+            S.HOVER: self._hover, S.GOTO_START: self._goto_start,
+            S.TRAJECTORY: self._trajectory, S.RETURN: self._return, S.HOLD: self._hold,
+            S.LAND: self._land, S.FCU_LAND: self._fcu_land, S.DISARM: self._disarm,
+            S.DONE: self._nothing, S.ABORTED: self._nothing,
+        }  # fmt: skip
+
+    @property
+    def state(self) -> MissionState:
+        """The current state."""
+        return self._state
+
+    @property
+    def home_p_ned(self) -> FloatArray | None:
+        """Where the vehicle stood when arming began (3,), m, NED; None before."""
+        return None if self._home_p_ned is None else self._home_p_ned.copy()
+
+    def step(self, t_s: float, inputs: MissionInputs) -> MissionOutput:
+        """Advance the mission to time ``t_s`` (s, non-decreasing) with ``inputs``."""
+        self._t_s = float(t_s)
+        if math.isnan(self._started_t_s):
+            self._started_t_s = self._t_s
+            self._entered_t_s = self._t_s
+        inputs = self._sanitize(inputs)
+        self._in = inputs
+        self._events = []
+        self._requests = {}
+        self._waiting = ()
+        self._failsafes(inputs)
+        self._handlers[self._state](inputs)
+        return self._output(inputs)
+
+    def _sanitize(self, inp: MissionInputs) -> MissionInputs:
+        """A non-finite estimate is an unhealthy estimator; plan from the last good one."""
+        p = np.asarray(inp.p_ned, dtype=np.float64)
+        v = np.asarray(inp.v_ned, dtype=np.float64)
+        if p.shape == (3,) and v.shape == (3,) and np.all(np.isfinite(p)) and np.all(
+            np.isfinite(v)
+        ):
+            self._last_good_p_ned = p.copy()
+            return inp
+        p_good = self._last_good_p_ned
+        if p_good is None:
+            p_good = np.zeros(3) if self._ref is None else self._ref.sample(self._t_s).p_ned
+        return dataclasses.replace(inp, p_ned=p_good.copy(), v_ned=np.zeros(3),
+                                   estimator_ok=False)
+
+    # --- transitions and references --------------------------------------------------
+
+    def _raise(self, reason: FailsafeReason) -> None:
+        if reason in self._reported and reason not in _PER_EPISODE:
+            return
+        self._reported.add(reason)
+        self._events.append(reason)
+        self._active = reason
+
+    def _enter(self, state: MissionState) -> None:
+        assert self._in is not None
+        inp = self._in
+        cfg = self.config
+        self._state = state
+        self._entered_t_s = self._t_s
+        self._since_t_s = None
+        self._ack_t_s = None
+        self._arrived_t_s = None
+        p_est = np.asarray(inp.p_ned, dtype=np.float64)
+        home = self._home_p_ned if self._home_p_ned is not None else p_est
+        g = cfg.grasp
+        obj_n, obj_e = g.object_ne_m
+        if state is S.ARMING:
+            self._home_p_ned = p_est.copy()
+            self._hold_at(p_est)
+        elif state is S.TAKEOFF:
+            yaw0 = inp.yaw_rad if math.isfinite(inp.yaw_rad) else self._yaw_rad
+            target = np.array([home[0], home[1], -cfg.takeoff.altitude_m])
+            self._move([target], cfg.takeoff.speed_m_s, start=home, yaw0_rad=yaw0)
+        elif state is S.GOTO_OBJECT:
+            self._move([np.array([obj_n, obj_e, -g.approach_altitude_m])], self._transit)
+        elif state is S.DESCEND:
+            self._move([np.array([obj_n, obj_e, -g.grasp_altitude_m])], g.descend_speed_m_s)
+        elif state is S.GRASP:
+            self._gripper_us = cfg.gripper_pwm.closed_us
+            self._move([np.array([obj_n, obj_e, -g.grasp_altitude_m])], g.descend_speed_m_s)
+        elif state is S.LIFT:
+            self._move([np.array([obj_n, obj_e, -g.lift_altitude_m])], self._transit)
+        elif state is S.TRANSPORT:
+            n, e = g.dropoff_ne_m
+            self._move([np.array([n, e, -g.release_altitude_m])], self._transit)
+        elif state is S.RELEASE:
+            self._gripper_us = cfg.gripper_pwm.open_us
+            n, e = g.dropoff_ne_m
+            self._move([np.array([n, e, -g.release_altitude_m])], self._transit)
+        elif state is S.HOVER:
+            self._move([np.array([home[0], home[1], -cfg.takeoff.altitude_m])], self._transit)
+        elif state is S.GOTO_START:
+            assert self._circle is not None
+            self._move([self._circle.start_p_ned], self._transit)
+        elif state is S.TRAJECTORY:
+            assert self._circle is not None
+            self._ref = self._circle.starting_at(self._t_s)
+            self._target = self._circle.end_p_ned
+            self._move_end_t_s = self._ref.duration_s
+        elif state is S.RETURN:
+            n, e = cfg.return_to.ne_m if cfg.return_to.ne_m is not None else (home[0], home[1])
+            z = -cfg.return_to.altitude_m
+            start = self._from()
+            legs = []
+            if start[2] > z + cfg.tolerance.position_m:
+                legs.append(np.array([start[0], start[1], z]))  # climb clear first
+            legs.append(np.array([n, e, z]))
+            self._move(legs, self._transit)
+        elif state is S.HOLD:
+            self._hold_at(p_est)
+        elif state is S.LAND:
+            start = self._from()
+            bottom = np.array([start[0], start[1], home[2] + cfg.land.sink_m])
+            if bottom[2] - start[2] > _MIN_MOVE_M:
+                line = Line(start, bottom, cfg.land.speed_m_s, self._yaw_rad)
+                self._ref = Sequence([line, Hold(bottom, self._yaw_rad)]).starting_at(self._t_s)
+                self._move_end_t_s = self._t_s + line.duration_s
+            else:
+                self._hold_at(bottom)
+            self._target = bottom
+        elif state is S.FCU_LAND:
+            self._hold_at(self._from())
+        elif state is S.DISARM:
+            self._gripper_us = cfg.gripper_pwm.rest_us
+            self._hold_at(p_est)
+        elif state is S.DONE:
+            self._gripper_us = cfg.gripper_pwm.rest_us
+            self._ref = None
+        elif state is S.ABORTED:
+            self._ref = None  # the gripper keeps its state: never drop a carried object
+
+    @property
+    def _transit(self) -> float:
+        return self.config.reference.transit_speed_m_s
+
+    def _from(self) -> FloatArray:
+        """Where the current reference is now (continuity), else the estimate."""
+        assert self._in is not None
+        if self._ref is not None:
+            return self._ref.sample(self._t_s).p_ned
+        return np.asarray(self._in.p_ned, dtype=np.float64).copy()
+
+    def _hold_at(self, p_ned: FloatArray) -> None:
+        self._ref = Hold(p_ned, self._yaw_rad)
+        self._target = np.asarray(p_ned, dtype=np.float64).copy()
+        self._move_end_t_s = self._t_s
+
+    def _move(
+        self,
+        waypoints: list[FloatArray],
+        speed_m_s: float,
+        start: FloatArray | None = None,
+        yaw0_rad: float | None = None,
+    ) -> None:
+        """Minimum-jerk legs through ``waypoints`` (each (3,), m, NED), then hold the last."""
+        p = self._from() if start is None else np.asarray(start, dtype=np.float64)
+        yaw = self._yaw_rad if yaw0_rad is None else yaw0_rad
+        pieces: list[Reference] = []
+        duration = 0.0
+        for w in waypoints:
+            if float(np.linalg.norm(w - p)) > _MIN_MOVE_M:
+                leg = MinJerk.at_speed(p, w, speed_m_s, yaw, self._yaw_rad)
+                pieces.append(leg)
+                duration += leg.duration_s
+                p = w
+            yaw = self._yaw_rad
+        pieces.append(Hold(p, self._yaw_rad))
+        self._ref = Sequence(pieces).starting_at(self._t_s)
+        self._target = p.copy()
+        self._move_end_t_s = self._t_s + duration
+
+    def _arrived(self, inp: MissionInputs) -> bool:
+        assert self._target is not None
+        tol = self.config.tolerance
+        return (
+            self._t_s >= self._move_end_t_s
+            and float(np.linalg.norm(np.asarray(inp.p_ned) - self._target)) <= tol.position_m
+            and float(np.linalg.norm(inp.v_ned)) <= tol.speed_m_s
+        )
+
+    def _moving_to(self, inp: MissionInputs, next_state: MissionState) -> None:
+        """Common logic of a move: on arrival go on; too late: land where it is."""
+        if self._arrived(inp):
+            self._enter(next_state)
+        elif self._t_s > self._move_end_t_s + self.config.tolerance.settle_timeout_s:
+            self._raise(FailsafeReason.TARGET_NOT_REACHED)
+            self._enter(S.LAND)
+
+    def _abandon_grasp(self, reason: FailsafeReason) -> None:
+        self._raise(reason)
+        self._abandoned = True
+        self._gripper_us = self.config.gripper_pwm.open_us
+        self._enter(S.RETURN)
+
+    # --- failsafes -------------------------------------------------------------------
+
+    def _mocap_fresh(self, inp: MissionInputs) -> bool:
+        return inp.mocap_age_s <= self.config.failsafe.mocap_stale_s
+
+    def _failsafes(self, inp: MissionInputs) -> None:
+        s = self._state
+        if s in _TERMINAL:
+            return
+        if s is S.PREFLIGHT:
+            if inp.shutdown_requested:
+                self._raise(FailsafeReason.SHUTDOWN)
+                self._enter(S.DONE)
+            return
+        if not inp.fcu_connected:
+            self._raise(FailsafeReason.FCU_LINK_LOST)
+            self._enter(S.ABORTED)
+            return
+        if s is S.ARMING:
+            if inp.shutdown_requested:
+                self._raise(FailsafeReason.SHUTDOWN)
+                self._enter(S.DISARM)
+            return
+        if not inp.armed:
+            if s in (S.LAND, S.DISARM, S.FCU_LAND):
+                self._enter(S.DONE)  # on the ground (or the FCU landed): finished
+            else:
+                self._raise(FailsafeReason.DISARMED_IN_FLIGHT)
+                self._enter(S.ABORTED)
+            return
+        if s is S.FCU_LAND:
+            return
+        if not inp.in_offboard:
+            self._raise(FailsafeReason.LEFT_OFFBOARD)
+            self._enter(S.ABORTED)
+            return
+        if s is S.DISARM:
+            return
+        fs = self.config.failsafe
+        if inp.shutdown_requested and FailsafeReason.SHUTDOWN not in self._reported:
+            self._raise(FailsafeReason.SHUTDOWN)
+            if s is not S.LAND:
+                self._enter(S.LAND)
+                return
+        if not inp.solver_ok:
+            if self._solver_bad_since_t_s is None:
+                self._solver_bad_since_t_s = self._t_s
+            if self._t_s - self._solver_bad_since_t_s >= fs.solver_fail_max_s:
+                self._raise(FailsafeReason.SOLVER_FAILED_PERSISTENT)
+                self._enter(S.FCU_LAND)
+                return
+            if FailsafeReason.SOLVER_FAILED not in self._reported:
+                self._raise(FailsafeReason.SOLVER_FAILED)
+                if s is not S.LAND:
+                    self._enter(S.LAND)
+                    return
+        else:
+            self._solver_bad_since_t_s = None
+        if s is S.LAND:
+            return
+        if not inp.estimator_ok:
+            self._raise(FailsafeReason.ESTIMATOR_LOST)
+            self._enter(S.LAND)
+            return
+        if s is not S.HOLD and not self._mocap_fresh(inp):
+            self._raise(FailsafeReason.MOCAP_LOST)
+            self._resume = s
+            self._enter(S.HOLD)
+            return
+        if self.config.kind is MissionKind.GRASP and not inp.gripper_ok:
+            if s in _BEFORE_GRASP and not self._abandoned:
+                self._abandon_grasp(FailsafeReason.GRIPPER_LOST)
+            elif s in _CARRYING:
+                self._raise(FailsafeReason.GRIPPER_LOST)  # carry on: it keeps its state
+
+    # --- state handlers ----------------------------------------------------------------
+
+    def _checks(self, inp: MissionInputs) -> list[str]:
+        waiting = []
+        if not inp.fcu_connected:
+            waiting.append("FCU link")
+        if not self._mocap_fresh(inp):
+            waiting.append("mocap")
+        if not inp.estimator_ok:
+            waiting.append("FCU estimator")
+        if self.config.kind is MissionKind.GRASP:
+            if not inp.gripper_ok:
+                waiting.append("gripper link")
+            elif inp.gripper_applied_us != self.config.gripper_pwm.open_us:
+                waiting.append("gripper open")
+        return waiting
+
+    def _preflight(self, inp: MissionInputs) -> None:
+        waiting = self._checks(inp)
+        if inp.armed:
+            waiting.append("disarmed vehicle")
+        self._waiting = tuple(waiting)
+        pf = self.config.preflight
+        if waiting:
+            self._since_t_s = None
+            if self._t_s - self._started_t_s >= pf.timeout_s:
+                self._raise(FailsafeReason.PREFLIGHT_TIMEOUT)
+                self._enter(S.ABORTED)
+            return
+        if self._since_t_s is None:
+            self._since_t_s = self._t_s
+        if self._t_s - self._since_t_s >= pf.settle_s:
+            self._enter(S.ARMING)
+
+    def _arming(self, inp: MissionInputs) -> None:
+        if self._checks(inp):
+            self._raise(FailsafeReason.CHECK_LOST_ON_GROUND)
+            self._enter(S.DISARM)
+            return
+        if inp.in_offboard:
+            self._offboard_seen = True
+        elif self._offboard_seen:
+            self._raise(FailsafeReason.LEFT_OFFBOARD)
+            self._enter(S.ABORTED)
+            return
+        if inp.armed and inp.in_offboard:
+            self._enter(S.TAKEOFF)
+            return
+        elapsed = self._t_s - self._entered_t_s
+        if elapsed >= self.config.arming.timeout_s:
+            self._raise(FailsafeReason.ARMING_FAILED)
+            self._enter(S.DISARM)
+            return
+        if elapsed >= self.config.arming.stream_lead_s and not inp.in_offboard:
+            self._requests["offboard"] = True
+        if inp.in_offboard and not inp.armed:
+            self._requests["arm"] = True
+
+    def _takeoff(self, inp: MissionInputs) -> None:
+        nxt = {
+            MissionKind.GRASP: S.GOTO_OBJECT,
+            MissionKind.HOVER: S.HOVER,
+            MissionKind.TRAJECTORY: S.GOTO_START,
+        }[self.config.kind]
+        self._moving_to(inp, nxt)
+
+    def _goto_object(self, inp: MissionInputs) -> None:
+        self._moving_to(inp, S.DESCEND)
+
+    def _descend(self, inp: MissionInputs) -> None:
+        self._moving_to(inp, S.GRASP)
+
+    def _wait_ack(self, inp: MissionInputs, on_failure: Callable[[], None]) -> bool:
+        """Track the gripper's acknowledgement of the wanted pulse width; True once acked."""
+        if self._ack_t_s is None and inp.gripper_applied_us == self._gripper_us:
+            self._ack_t_s = self._t_s
+        if self._ack_t_s is not None:
+            return True
+        timed_out = self._t_s - self._entered_t_s >= self.config.grasp.ack_timeout_s
+        if inp.gripper_failed_us == self._gripper_us or timed_out:
+            on_failure()
+        return False
+
+    def _grasp(self, inp: MissionInputs) -> None:
+        g = self.config.grasp
+        if not self._wait_ack(inp, lambda: self._abandon_grasp(FailsafeReason.GRIPPER_FAILED)):
+            return
+        assert self._ack_t_s is not None
+        held_s = self._t_s - self._ack_t_s
+        if held_s < g.hold_s:
+            return
+        p = inp.gripper_pressure_kpa
+        inflated = g.confirm_pressure_kpa is None or (
+            math.isfinite(p) and p >= g.confirm_pressure_kpa
+        )
+        if inflated and self._arrived(inp):
+            self._enter(S.LIFT)
+        elif held_s >= g.hold_s + g.confirm_timeout_s:
+            self._abandon_grasp(FailsafeReason.GRASP_NOT_CONFIRMED)
+
+    def _lift(self, inp: MissionInputs) -> None:
+        g = self.config.grasp
+        if self._arrived_t_s is None:
+            if self._arrived(inp):
+                self._arrived_t_s = self._t_s
+            elif self._t_s > self._move_end_t_s + self.config.tolerance.settle_timeout_s:
+                self._raise(FailsafeReason.TARGET_NOT_REACHED)
+                self._enter(S.LAND)
+                return
+            else:
+                return
+        if g.confirm_added_mass_m_s2 is None:
+            self._enter(S.TRANSPORT)
+            return
+        d_z = math.nan if inp.d_ned is None else float(inp.d_ned[2])
+        if math.isfinite(d_z) and d_z >= g.confirm_added_mass_m_s2:
+            self._enter(S.TRANSPORT)
+        elif self._t_s - self._arrived_t_s >= g.confirm_timeout_s:
+            self._abandon_grasp(FailsafeReason.GRASP_NOT_CONFIRMED)
+
+    def _transport(self, inp: MissionInputs) -> None:
+        self._moving_to(inp, S.RELEASE)
+
+    def _release(self, inp: MissionInputs) -> None:
+        def failed() -> None:
+            self._raise(FailsafeReason.GRIPPER_FAILED)
+            self._enter(S.RETURN)
+
+        if not self._wait_ack(inp, failed):
+            return
+        assert self._ack_t_s is not None
+        if self._t_s - self._ack_t_s >= self.config.grasp.release_hold_s:
+            self._enter(S.RETURN)
+
+    def _hover(self, inp: MissionInputs) -> None:
+        if self._t_s - self._entered_t_s >= self.config.hover.duration_s:
+            self._enter(S.LAND)
+
+    def _goto_start(self, inp: MissionInputs) -> None:
+        self._moving_to(inp, S.TRAJECTORY)
+
+    def _trajectory(self, inp: MissionInputs) -> None:
+        if self._t_s >= self._move_end_t_s:
+            self._enter(S.RETURN)
+
+    def _return(self, inp: MissionInputs) -> None:
+        self._moving_to(inp, S.LAND)
+
+    def _hold(self, inp: MissionInputs) -> None:
+        fs = self.config.failsafe
+        if self._mocap_fresh(inp):
+            if self._since_t_s is None:
+                self._since_t_s = self._t_s
+            if self._t_s - self._since_t_s >= fs.mocap_recover_s:
+                resume = self._resume or S.RETURN
+                self._resume = None
+                # a trajectory cut short is not resumed half-way: go home
+                self._enter(S.RETURN if resume is S.TRAJECTORY else resume)
+            return
+        self._since_t_s = None
+        if self._t_s - self._entered_t_s >= fs.mocap_hold_s:
+            self._raise(FailsafeReason.MOCAP_TIMEOUT)
+            self._enter(S.LAND)
+
+    def _land(self, inp: MissionInputs) -> None:
+        land = self.config.land
+        home_z = self._home_p_ned[2] if self._home_p_ned is not None else math.inf
+        down = (
+            float(inp.p_ned[2]) >= home_z - land.touchdown_height_m
+            and float(np.linalg.norm(inp.v_ned)) <= land.touchdown_speed_m_s
+        )
+        if inp.landed is True or down:
+            if self._since_t_s is None:
+                self._since_t_s = self._t_s
+            if self._t_s - self._since_t_s >= land.touchdown_s:
+                self._enter(S.DISARM)
+            return
+        self._since_t_s = None
+        if self._t_s > self._move_end_t_s + land.timeout_s:
+            self._raise(FailsafeReason.LAND_NOT_DETECTED)
+            self._enter(S.FCU_LAND)
+
+    def _fcu_land(self, inp: MissionInputs) -> None:
+        if inp.in_offboard:
+            self._requests["land_fcu"] = True
+
+    def _disarm(self, inp: MissionInputs) -> None:
+        if not inp.armed:
+            self._enter(S.DONE)
+            return
+        self._requests["disarm"] = True
+        if self._t_s - self._entered_t_s >= self.config.disarm.timeout_s:
+            self._raise(FailsafeReason.DISARM_FORCED)
+            self._requests["force_disarm"] = True
+
+    def _nothing(self, inp: MissionInputs) -> None:
+        pass
+
+    # --- output ----------------------------------------------------------------------
+
+    def _output(self, inp: MissionInputs) -> MissionOutput:
+        s = self._state
+        if s in (S.ARMING, S.DISARM):
+            mode = CommandMode.IDLE
+        elif s in _AIRBORNE or (s is S.FCU_LAND and inp.in_offboard):
+            mode = CommandMode.TRACK
+        else:
+            mode = CommandMode.NONE
+        # in HOLD the observer stays as it was in the interrupted state
+        observer_on = self._resume in _OBSERVER_ON if s is S.HOLD else s in _OBSERVER_ON
+        return MissionOutput(
+            t_s=self._t_s,
+            state=s,
+            reference=self._ref if mode is not CommandMode.NONE else None,
+            command_mode=mode,
+            observer_on=observer_on,
+            gripper_pwm_us=self._gripper_us,
+            request_offboard=self._requests.get("offboard", False),
+            request_arm=self._requests.get("arm", False),
+            request_disarm=self._requests.get("disarm", False),
+            force_disarm=self._requests.get("force_disarm", False),
+            request_land_fcu=self._requests.get("land_fcu", False),
+            failsafe=self._events[0] if self._events else None,
+            active_failsafe=self._active,
+            waiting_for=self._waiting,
+            done=s in _TERMINAL,
+        )
