@@ -19,7 +19,7 @@ sitl: $(STAMP)
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
-	$(BIN)/mypy sav_offboard/frames.py sav_offboard/control
+	$(BIN)/mypy sav_offboard sitl
 
 test: lint
 	$(BIN)/pytest -q

@@ -4,20 +4,36 @@ The inputs come from a seeded point-mass flight around the paper's circle (1.8 m
 with a constant body disturbance, mocap / FCU / IMU noise, and measurement dropouts
 (mocap 5 %, IMU 2 %), all generated before timing so that only ``step`` is measured.
 
-    python -m bench.observer_step [--json] [--steps N] [--seed S]
+    python -m bench.observer_step [--json] [--steps N] [--seed S] [--gc-enabled]
+                                  [--observer-file PATH]
 
-prints p50 / p99 / max of one step in microseconds (one JSON line with ``--json``).
-Interleaved with the steps, a fixed reference workload (twelve 9x9 matrix products) is
-timed too: its p99 / p50 shows how much of the observer's tail is the machine's jitter.
+prints two results (one JSON line each with ``--json``):
+
+- ``observer_step``: p50 / p99 / max of one step in microseconds, over N >= 20000 steps
+  timed after a separate warm-up run (whose steps are not counted; the filter is reset
+  after it). The garbage collector is disabled while timing unless ``--gc-enabled``
+  (the JSON says which): a collection is a pause of the process, not of the step.
+- ``observer_step_reference``: a fixed workload of about the same length (48 products of
+  9x9 matrices, ~18 us on the development VM), timed interleaved with the steps. Its
+  p99 / p50 is the machine's own jitter at that time scale; an observer whose p99 / p50 is
+  about the same has no tail of its own. The step's ``p50_over_reference_p50`` changes
+  little with the machine's load (which, on a shared VM, moves both p50s by tens of
+  percent).
+
+``--observer-file`` times the ``DisturbanceObserver`` of another copy of the module (for
+example an older version) on the same inputs, for before / after comparisons.
 """
 
 from __future__ import annotations
 
 import argparse
 import gc
+import importlib.util
 import json
 import platform
+import sys
 import time
+from typing import Any
 
 import numpy as np
 
@@ -27,7 +43,9 @@ from sav_offboard.frames import GRAVITY_M_S2, euler_to_quat
 from sav_offboard.observer import DisturbanceObserver, Measurement
 
 TARGET_P99_US = 50.0
-
+MIN_STEPS = 20000
+WARMUP_STEPS = 2000
+REFERENCE_PRODUCTS = 48
 
 Inputs = list[tuple[float, np.ndarray, float, Measurement]]
 
@@ -59,64 +77,118 @@ def make_inputs(steps: int, rng: np.random.Generator, cfg: ObserverConfig) -> In
     return out
 
 
-def run(steps: int, seed: int) -> dict[str, object]:
-    """Time ``steps`` observer steps; return the result record."""
+def _observer_class(path: str | None) -> Any:
+    """``DisturbanceObserver``, or the one defined in the module file at path."""
+    if path is None:
+        return DisturbanceObserver
+    spec = importlib.util.spec_from_file_location("observer_under_test", path)
+    if spec is None or spec.loader is None:
+        raise SystemExit(f"cannot load {path}")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up while it executes
+    spec.loader.exec_module(module)
+    return module.DisturbanceObserver
+
+
+def _stats(us: np.ndarray) -> dict[str, float]:
+    p50 = float(np.percentile(us, 50))
+    p99 = float(np.percentile(us, 99))
+    return {
+        "p50_us": round(p50, 2),
+        "p99_us": round(p99, 2),
+        "max_us": round(float(us.max()), 2),
+        "p99_over_p50": round(p99 / p50, 2),
+    }
+
+
+def run(
+    steps: int, seed: int, gc_enabled: bool = False, observer_file: str | None = None
+) -> list[dict[str, object]]:
+    """Time ``steps`` observer steps; return the observer's and the reference's records."""
     cfg = ObserverConfig()
     rng = np.random.default_rng(seed)
     inputs = make_inputs(steps, rng, cfg)
-    obs = DisturbanceObserver(cfg)
-    obs.reset(np.array([1.8, 0.0, -1.0]), np.zeros(3))
-    for dt, q, thr, z in inputs[:500]:  # warm-up
+    obs = _observer_class(observer_file)(cfg)
+    p0, v0 = np.array([1.8, 0.0, -1.0]), np.zeros(3)
+    obs.reset(p0, v0)
+    m = np.eye(9) + 0.01
+    for dt, q, thr, z in inputs[:WARMUP_STEPS]:  # warm-up, not counted
         obs.step(dt, q, thr, z)
-    obs.reset(np.array([1.8, 0.0, -1.0]), np.zeros(3))
+        m.dot(m)
+    obs.reset(p0, v0)
     times_ns = np.empty(steps, dtype=np.int64)
     ref_ns = np.empty(steps, dtype=np.int64)
-    m = np.eye(9) + 0.01
+    products = range(REFERENCE_PRODUCTS)
     clock = time.perf_counter_ns
     gc.collect()
-    for i, (dt, q, thr, z) in enumerate(inputs):
-        t0 = clock()
-        obs.step(dt, q, thr, z)
-        t1 = clock()
-        for _ in range(12):
-            m @ m
-        t2 = clock()
-        times_ns[i] = t1 - t0
-        ref_ns[i] = t2 - t1
-    us = times_ns / 1000.0
-    ref_us = ref_ns / 1000.0
-    return {
-        "bench": "observer_step",
+    if not gc_enabled:
+        gc.disable()
+    try:
+        for i, (dt, q, thr, z) in enumerate(inputs):
+            t0 = clock()
+            obs.step(dt, q, thr, z)
+            t1 = clock()
+            for _ in products:
+                m.dot(m)
+            t2 = clock()
+            times_ns[i] = t1 - t0
+            ref_ns[i] = t2 - t1
+    finally:
+        gc.enable()
+    common = {
         "machine": platform.node(),
         "arch": platform.machine(),
         "python": platform.python_version(),
         "numpy": np.__version__,
         "steps": steps,
-        "p50_us": round(float(np.percentile(us, 50)), 2),
-        "p99_us": round(float(np.percentile(us, 99)), 2),
-        "max_us": round(float(us.max()), 2),
-        "target_p99_us": TARGET_P99_US,
-        "ref_workload_p50_us": round(float(np.percentile(ref_us, 50)), 2),
-        "ref_workload_p99_us": round(float(np.percentile(ref_us, 99)), 2),
+        "warmup_steps": WARMUP_STEPS,
+        "gc": "enabled" if gc_enabled else "disabled",
     }
+    stats = _stats(times_ns / 1000.0)
+    ref_stats = _stats(ref_ns / 1000.0)
+    step_rec: dict[str, object] = {
+        "bench": "observer_step",
+        **common,
+        **stats,
+        # the step in units of the reference workload: comparable across machine load
+        "p50_over_reference_p50": round(stats["p50_us"] / ref_stats["p50_us"], 2),
+        "target_p99_us": TARGET_P99_US,
+        "meets_target": stats["p99_us"] <= TARGET_P99_US,
+    }
+    if observer_file is not None:
+        step_rec["observer_file"] = observer_file
+    ref_rec: dict[str, object] = {
+        "bench": "observer_step_reference",
+        "workload": f"{REFERENCE_PRODUCTS} products of 9x9 float64 matrices",
+        **common,
+        **ref_stats,
+    }
+    return [step_rec, ref_rec]
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--json", action="store_true", help="print one JSON line")
-    parser.add_argument("--steps", type=int, default=20000)
+    parser.add_argument("--json", action="store_true", help="print one JSON line per result")
+    parser.add_argument("--steps", type=int, default=MIN_STEPS, help=f">= {MIN_STEPS}")
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument(
+        "--gc-enabled", action="store_true", help="leave the garbage collector on while timing"
+    )
+    parser.add_argument("--observer-file", help="time the observer of this module file instead")
     args = parser.parse_args(argv)
-    res = run(max(args.steps, 1), args.seed)
-    if args.json:
-        print(json.dumps(res))
-    else:
-        print(
-            f"observer step on {res['machine']} ({res['arch']}), {res['steps']} steps: "
-            f"p50 {res['p50_us']} us, p99 {res['p99_us']} us, max {res['max_us']} us "
-            f"(target p99 <= {TARGET_P99_US} us); reference workload p50 "
-            f"{res['ref_workload_p50_us']} us, p99 {res['ref_workload_p99_us']} us"
-        )
+    if args.steps < MIN_STEPS:
+        parser.error(f"--steps must be >= {MIN_STEPS}: fewer make a p99 of a few samples")
+    records = run(args.steps, args.seed, args.gc_enabled, args.observer_file)
+    for rec in records:
+        if args.json:
+            print(json.dumps(rec))
+        else:
+            print(
+                f"{rec['bench']} on {rec['machine']} ({rec['arch']}), {rec['steps']} steps, "
+                f"gc {rec['gc']}: p50 {rec['p50_us']} us, p99 {rec['p99_us']} us, "
+                f"max {rec['max_us']} us, p99/p50 {rec['p99_over_p50']}"
+                + (f" (target p99 <= {TARGET_P99_US} us)" if "target_p99_us" in rec else "")
+            )
     return 0
 
 

@@ -48,7 +48,7 @@ mission:
   tolerance: {position_m: 0.15, speed_m_s: 0.2, settle_timeout_s: 15.0}
   preflight: {settle_s: 1.0, timeout_s: 120.0}
   arming: {stream_lead_s: 0.5, timeout_s: 15.0}
-  takeoff: {altitude_m: 1.0, speed_m_s: 0.3}
+  takeoff: {altitude_m: 1.0, speed_m_s: 0.3, observer_height_m: 0.1}
   hover: {duration_s: 20.0}     # at takeoff.altitude_m above the take-off point
   trajectory: {shape: circle}
   grasp:
@@ -73,7 +73,7 @@ mission:
     touchdown_speed_m_s: 0.1
     touchdown_s: 1.0
     timeout_s: 10.0
-  disarm: {timeout_s: 5.0}
+  disarm: {timeout_s: 10.0}  # PX4 declares landed ~3 s after touchdown
   failsafe:
     mocap_hold_s: 2.0
     mocap_recover_s: 0.5

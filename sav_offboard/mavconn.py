@@ -77,7 +77,7 @@ class MavConnection:
         except (OSError, ValueError) as exc:
             raise LinkError(f"{self.url}: cannot open: {exc}") from exc
         conn.mav.robust_parsing = True  # bad bytes become BAD_DATA, counted, never raised
-        conn.mav.send_callback = self._sent
+        conn.mav.set_send_callback(self._sent)
         if conn.fd is None:
             conn.close()
             raise LinkError(f"{self.url}: this connection has no file descriptor to read")
@@ -100,7 +100,7 @@ class MavConnection:
             raise LinkError(f"{self.url}: not open")
         return self._conn.mav
 
-    def _sent(self, msg: Any, *_: object) -> None:
+    def _sent(self, msg: Any) -> None:
         self.counters.sent += 1
         if self._on_packet is not None:
             self._on_packet(bytes(msg.get_msgbuf()), True)

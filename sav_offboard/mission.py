@@ -593,6 +593,11 @@ class Mission:
             mode = CommandMode.NONE
         # in HOLD the observer stays as it was in the interrupted state
         observer_on = self._resume in _OBSERVER_ON if s is S.HOLD else s in _OBSERVER_ON
+        if s in (S.TAKEOFF, S.LAND) and self._home_p_ned is not None:
+            # Off in ground contact and ground effect (paper: not used in take-off and
+            # landing); on above that, or an unknown payload would keep the vehicle low.
+            height_m = float(self._home_p_ned[2] - inp.p_ned[2])
+            observer_on = height_m >= self.config.takeoff.observer_height_m
         return MissionOutput(
             t_s=self._t_s,
             state=s,

@@ -163,15 +163,20 @@ class ArmingConfig:
 
 @dataclass(frozen=True)
 class TakeoffConfig:
-    """The climb from the ground (observer output not applied)."""
+    """The climb from the ground (observer output applied only clear of the ground)."""
 
     altitude_m: float = 1.0
     """Altitude to climb to above the NED origin, m (z = -altitude_m)."""
     speed_m_s: float = 0.3
     """Average climb speed, m/s."""
+    observer_height_m: float = 0.1
+    """In take-off and landing, the observer's output is applied only above this height
+    over the take-off point, m: below it ground contact and ground effect are not a
+    payload (the vehicle is clear of its own landing gear and most of the ground effect)."""
 
     def __post_init__(self) -> None:
         _positive(("altitude_m", self.altitude_m), ("speed_m_s", self.speed_m_s))
+        _non_negative(("observer_height_m", self.observer_height_m))
 
 
 @dataclass(frozen=True)
@@ -314,8 +319,9 @@ class LandConfig:
 class DisarmConfig:
     """Disarming after touchdown."""
 
-    timeout_s: float = 5.0
-    """A disarm still refused after this is forced, s (touchdown was detected)."""
+    timeout_s: float = 10.0
+    """A disarm still refused after this is forced, s (touchdown was detected). PX4's land
+    detector takes about 3 s at idle thrust and then disarms by itself after COM_DISARM_LAND."""
 
     def __post_init__(self) -> None:
         _positive(("timeout_s", self.timeout_s))

@@ -35,10 +35,18 @@ class MocapPose:
 class MocapInput:
     """The mocap link: ``latest`` pose, ``age_s(now)``, and counts of rejected samples."""
 
-    def __init__(self, url: str, clock: Callable[[], float]) -> None:
+    def __init__(
+        self,
+        url: str,
+        clock: Callable[[], float],
+        on_pose: Callable[[MocapPose], None] | None = None,
+    ) -> None:
+        """url: pymavlink connection string; clock: the daemon's clock, s; on_pose: called
+        with each accepted pose (the daemon forwards it to the FCU as vision)."""
         self.latest: MocapPose | None = None
         self.rejected = 0
         self._clock = clock
+        self._on_pose = on_pose
         self.connection = MavConnection(url, self._handle)
 
     def open(self) -> None:
@@ -66,3 +74,5 @@ class MocapInput:
             self.rejected += 1
             return
         self.latest = MocapPose(p_ned, q / q_norm, t_source_s, self._clock())
+        if self._on_pose is not None:
+            self._on_pose(self.latest)

@@ -28,8 +28,29 @@ see the same d, hence the same acceleration (the tests check it equals ``rk4_ste
 
 Q and R are the paper's (``ObserverConfig.q_diag`` / ``r_diag``); Q is per nominal step
 and scaled by ``dt / dt_nominal`` for other steps. The update uses only the blocks that
-arrived, stacked, with the Joseph form and a symmetrisation. Bad inputs are rejected
-(never raised) and counted per ``RejectReason``.
+arrived, with the Joseph form and a symmetrisation. Bad inputs are rejected (never raised)
+and counted per ``RejectReason``.
+
+How a step is computed. It runs at 100 Hz next to the NMPC; on 9x9 matrices a numpy call
+costs 0.1-1 us and the flops are nothing, so a step is a fixed sequence of about twenty
+numpy calls on preallocated buffers, and the rest (state, rotation, RK4, residuals) is
+plain Python floats:
+
+- predict: Phi's R blocks are refreshed (rows 0-2 of the d columns R dt^2/2, rows 3-5
+  R dt) and P = Phi P Phi^T + Q is two products and an addition.
+- gain: H is I when all three blocks arrived (the accelerometer's row block is [0 0 I] on
+  d), so S = P + R and K^T = S^-1 P is one LAPACK solve (S and P are symmetric). A
+  missing block stays in the 9-row layout: its rows and columns of S are replaced by the
+  identity and its rows of H P by zero, so the solve returns exactly zero gain rows for
+  it. K (9, 9) below is therefore K H, with zero columns for the missing blocks, and the
+  result is the update with only the blocks that arrived.
+- Joseph form in two products: with G = [I - K | K] (9, 18) and
+  J = [[P, 0, 0], [0, R, resid]] (18, 19), G J = [A P | K R | K resid]: its last column is
+  the state correction and A P A^T + K R K^T = (G J)[:, :18] G^T, symmetrised as
+  (M + M^T) / 2, which is exactly symmetric.
+
+The tests compare the step with a dense textbook EKF (explicit H, inv(S)); they agree to
+round-off (about 1e-13 relative).
 
 API: ``DisturbanceObserver(config)``; ``.reset(p_ned, v_ned, d_frd=None)``;
 ``.step(dt_s, q_ned_frd, thrust_norm, z: Measurement) -> ObserverEstimate``;
@@ -41,6 +62,7 @@ from __future__ import annotations
 
 import enum
 import math
+import struct
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -53,15 +75,32 @@ from sav_offboard.errors import ObserverError
 from sav_offboard.frames import GRAVITY_M_S2, FloatArray
 
 try:
-    # the gufunc behind np.linalg.solve, without the public wrapper's checks and errstate
-    # (about 3 us of a 9x9 solve); S = P + R is positive definite, so never singular here
+    # the LAPACK gufunc behind np.linalg.solve, without the public wrapper's checks,
+    # errstate and allocation: about 2.6 us instead of 6.3 us for the 9x9 system of a step,
+    # a fifth of the step. Private numpy API, hence the fallback below.
     from numpy.linalg import _umath_linalg
 
-    _solve: Any = _umath_linalg.solve
+    _LAPACK_SOLVE: Any = _umath_linalg.solve
 except (ImportError, AttributeError):  # pragma: no cover - other numpy layouts
-    _solve = np.linalg.solve
+    _LAPACK_SOLVE = None
+
+
+def _solve_public(s: FloatArray, b: FloatArray, out: FloatArray) -> None:
+    """out (9, 9) = S^-1 B through the public ``np.linalg.solve`` (NaN if S is singular)."""
+    try:
+        out[...] = np.linalg.solve(s, b)
+    except np.linalg.LinAlgError:
+        out.fill(math.nan)
+
+
+_solve_into: Any = _LAPACK_SOLVE if _LAPACK_SOLVE is not None else _solve_public
+"""``(s, b, out)``: out (9, 9) = S^-1 B, the solve ``DisturbanceObserver`` uses (looked up
+per call). The gufunc is called directly: a singular S would give NaN and numpy's "invalid
+value" warning (an errstate around it costs 1.7 us), but S = H P H^T + R with R > 0 is
+positive definite, and a non-finite correction is rejected anyway."""
 
 N_STATE = 9
+_N_JOSEPH = 2 * N_STATE
 Rot = tuple[float, float, float, float, float, float, float, float, float]
 """A rotation matrix as 9 floats, row-major."""
 Vec3 = tuple[float, float, float]
@@ -95,7 +134,7 @@ class Measurement:
     a_frd: npt.ArrayLike | None = None
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class ObserverEstimate:
     """The observer's output after one step.
 
@@ -116,17 +155,20 @@ class ObserverEstimate:
 
 
 def _rot_of(q_ned_frd: Sequence[float]) -> Rot:
+    """R(q) rotating FRD into NED for a unit q_ned_frd (4,), w first (products shared)."""
     w, x, y, z = q_ned_frd
+    xx, yy, zz, xy, xz, yz = x * x, y * y, z * z, x * y, x * z, y * z
+    wx, wy, wz = w * x, w * y, w * z
     return (
-        1 - 2 * (y * y + z * z),
-        2 * (x * y - w * z),
-        2 * (x * z + w * y),
-        2 * (x * y + w * z),
-        1 - 2 * (x * x + z * z),
-        2 * (y * z - w * x),
-        2 * (x * z - w * y),
-        2 * (y * z + w * x),
-        1 - 2 * (x * x + y * y),
+        1 - 2 * (yy + zz),
+        2 * (xy - wz),
+        2 * (xz + wy),
+        2 * (xy + wz),
+        1 - 2 * (xx + zz),
+        2 * (yz - wx),
+        2 * (xz - wy),
+        2 * (yz + wx),
+        1 - 2 * (xx + yy),
     )
 
 
@@ -253,6 +295,36 @@ def _vec3(value: Any) -> Vec3 | None:
     return None
 
 
+_F64 = np.dtype(np.float64)
+_PACK_PHI_R = struct.Struct("=18d").pack_into
+"""Packs Phi's 18 R-block entries as raw doubles: 0.25 us, where handing numpy 18 Python
+floats costs about 0.5 us."""
+
+
+@dataclass(frozen=True)
+class _Missing:
+    """One pattern of missing blocks in the full 9-row measurement layout: S = P * keep + r.
+
+    keep (9, 9): 1.0 where both row and column were measured, else 0.0;
+    r (9, 9): R on the measured rows, 1.0 on the diagonal of the missing ones, else 0.0;
+    keep_rows (9, 1): 1.0 for a measured row, 0.0 for a missing one (zeroes rows of H P).
+    """
+
+    keep: FloatArray
+    r: FloatArray
+    keep_rows: FloatArray
+
+    @classmethod
+    def of(cls, present: tuple[bool, bool, bool], r_diag: FloatArray) -> _Missing:
+        """The masks for present = (p_ned, v_ned, a_frd) arrived; r_diag (9,) is R's."""
+        keep = np.repeat(np.array(present, dtype=np.float64), 3)
+        return cls(
+            keep=np.outer(keep, keep),
+            r=np.diag(np.where(keep == 1.0, r_diag, 1.0)),
+            keep_rows=keep[:, None],
+        )
+
+
 class DisturbanceObserver:
     """The EKF of the module docstring. Pure: time steps are passed in, no clock."""
 
@@ -260,20 +332,76 @@ class DisturbanceObserver:
         self.config = config or ObserverConfig()
         c = self.config
         self._g = GRAVITY_M_S2
+        self._hover_acc = c.hover_acc_m_s2  # a property of the config: read once
+        self._q_norm_tol = c.q_norm_tol
         self._q_mat = np.diag(c.q_diag)
-        self._r = c.r_diag
         self._r_mat = np.diag(c.r_diag)
         self._eye = np.eye(N_STATE)
-        self._rows_cache: dict[tuple[bool, bool, bool], slice | npt.NDArray[np.intp]] = {}
-        self._phi = np.eye(N_STATE)
-        self._phi_dt = 0.0
-        self._coef = np.zeros((6, 1))
         self._counts: dict[RejectReason, int] = dict.fromkeys(RejectReason, 0)
         self._x: list[float] = [0.0] * N_STATE
-        self._p = np.eye(N_STATE)
         self._rot: Rot = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
         self._t_m = self._g
+        self._missing: dict[tuple[bool, bool, bool], _Missing] = {}
+        self._pos_check = (
+            c.p_limit_m,
+            RejectReason.POSITION_INVALID,
+            RejectReason.POSITION_OUT_OF_RANGE,
+        )
+        self._vel_check = (
+            c.v_limit_m_s,
+            RejectReason.VELOCITY_INVALID,
+            RejectReason.VELOCITY_OUT_OF_RANGE,
+        )
+        self._acc_check = (
+            c.a_limit_m_s2,
+            RejectReason.ACCEL_INVALID,
+            RejectReason.ACCEL_OUT_OF_RANGE,
+        )
+        self._init_buffers()
         self.reset(np.zeros(3), np.zeros(3))
+
+    def _init_buffers(self) -> None:
+        """Preallocate every array a step writes (see the module docstring for the layout).
+
+        All ufunc outputs are contiguous: a ufunc writing a strided view costs about twice
+        as much, so P is kept apart and copied into J (a plain copy is cheap).
+        """
+        n = N_STATE
+        self._p = np.eye(n)
+        self._p_t = self._p.T
+        # J = [[P, 0, 0], [0, R, resid]] (18, 19)
+        self._joseph = np.zeros((_N_JOSEPH, _N_JOSEPH + 1))
+        self._joseph[n:, n:_N_JOSEPH] = self._r_mat
+        self._joseph_p = self._joseph[:n, :n]
+        self._resid = self._joseph[n:, _N_JOSEPH]
+        # G^T = [[A^T], [K^T]] (18, 9) with A = I - K H: both halves contiguous
+        self._gain_t = np.zeros((_N_JOSEPH, n))
+        self._a_t = self._gain_t[:n]
+        self._k_t = self._gain_t[n:]
+        self._gain = self._gain_t.T
+        # G J = [A P | K R | K resid] (9, 19)
+        self._gj = np.empty((n, _N_JOSEPH + 1))
+        self._gj_left = self._gj[:, :_N_JOSEPH]
+        self._gj_dx = self._gj[:, _N_JOSEPH]
+        self._s = np.empty((n, n))
+        self._hp = np.empty((n, n))
+        self._tmp = np.empty((n, n))
+        self._tmp_t = self._tmp.T
+        self._tmp2 = np.empty((n, n))
+        # Phi: the dt entries are set per step length, the R blocks per step
+        self._phi = np.eye(n)
+        self._phi_t = self._phi.T
+        self._phi_r = self._phi[0:6, 6:9]
+        self._phi_r_bytes = bytearray(18 * 8)
+        self._phi_r_new = np.frombuffer(self._phi_r_bytes).reshape(6, 3)
+        self._phi_dt = math.nan
+        self._phi_h2 = math.nan
+        self._q_step = self._q_mat
+        # bound ``dot`` methods of the buffers: 0.15 us less per product than np.dot
+        self._phi_dot = self._phi.dot
+        self._tmp_dot = self._tmp.dot
+        self._gain_dot = self._gain.dot
+        self._gj_left_dot = self._gj_left.dot
 
     def reset(
         self, p_ned: npt.ArrayLike, v_ned: npt.ArrayLike, d_frd: npt.ArrayLike | None = None
@@ -286,7 +414,8 @@ class DisturbanceObserver:
             raise ObserverError("reset needs finite p_ned, v_ned and d_frd of 3 numbers")
         c = self.config
         self._x = [*p, *v, *d]
-        self._p = np.diag([c.p0_var_m2] * 3 + [c.v0_var_m2_s2] * 3 + [c.d0_var_m2_s4] * 3)
+        p0 = [c.p0_var_m2] * 3 + [c.v0_var_m2_s2] * 3 + [c.d0_var_m2_s4] * 3
+        self._p[...] = np.diag(p0)
         self._rot = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
         self._t_m = self._g
 
@@ -315,41 +444,34 @@ class DisturbanceObserver:
         over the step that just ended. Never raises on bad values: they are rejected,
         counted and listed in the estimate's ``rejected``.
         """
-        c = self.config
         rejected: list[RejectReason] = []
-
         rot = self._attitude(q_ned_frd, rejected)
         thrust_ok = self._thrust(thrust_norm, rejected)
-
-        try:
-            dt = float(dt_s)
-        except (TypeError, ValueError):
-            dt = math.nan
-        if not (math.isfinite(dt) and dt > 0):
-            rejected.append(RejectReason.BAD_DT)
-        else:
-            if dt > c.max_dt_s:
-                rejected.append(RejectReason.LONG_DT)
-                dt = c.max_dt_s
+        dt = self._time_step(dt_s, rejected)
+        # the blocks are checked before the prediction (they do not depend on it)
+        pos = _block(z.p_ned, self._pos_check, rejected)
+        vel = _block(z.v_ned, self._vel_check, rejected)
+        acc = _block(z.a_frd, self._acc_check, rejected)
+        if not thrust_ok:
+            acc = None  # h_a needs the thrust
+        if dt is not None:
             self._predict(dt, rot)
-
-        if not self._update(z, thrust_ok, rejected):
-            self._p = 0.5 * (self._p + self._p.T)  # the update did not symmetrise it
-
+        if not self._update(pos, vel, acc):
+            self._symmetrise(self._p, self._p_t)  # the update did not symmetrise it
         for reason in rejected:
             self._counts[reason] += 1
-        return self._estimate(rot, tuple(rejected))
+        return self._estimate(rot, tuple(rejected) if rejected else ())
 
     def _attitude(self, q_ned_frd: npt.ArrayLike, rejected: list[RejectReason]) -> Rot:
         try:
-            if isinstance(q_ned_frd, np.ndarray) and q_ned_frd.shape == (4,):
+            if type(q_ned_frd) is np.ndarray and q_ned_frd.shape == (4,):
                 w, x, y, zq = q_ned_frd.tolist()
             else:
                 w, x, y, zq = np.asarray(q_ned_frd, dtype=np.float64).reshape(4).tolist()
             n = math.sqrt(w * w + x * x + y * y + zq * zq)
         except (TypeError, ValueError):
             n = math.nan
-        if not (math.isfinite(n) and abs(n - 1.0) <= self.config.q_norm_tol):
+        if not (math.isfinite(n) and abs(n - 1.0) <= self._q_norm_tol):
             rejected.append(RejectReason.BAD_ATTITUDE)
             return self._rot
         self._rot = _rot_of((w / n, x / n, y / n, zq / n))
@@ -363,128 +485,133 @@ class DisturbanceObserver:
         if not (math.isfinite(t) and -1e-6 <= t <= 1.0 + 1e-6):
             rejected.append(RejectReason.BAD_THRUST)
             return False
-        self._t_m = t * self.config.hover_acc_m_s2
+        self._t_m = t * self._hover_acc
         return True
+
+    def _time_step(self, dt_s: float, rejected: list[RejectReason]) -> float | None:
+        """The step to predict over, s, cut to max_dt_s; None to skip the prediction."""
+        try:
+            dt = float(dt_s)
+        except (TypeError, ValueError):
+            dt = math.nan
+        if not (math.isfinite(dt) and dt > 0):
+            rejected.append(RejectReason.BAD_DT)
+            return None
+        if dt > self.config.max_dt_s:
+            rejected.append(RejectReason.LONG_DT)
+            return self.config.max_dt_s
+        return dt
 
     def _predict(self, dt: float, rot: Rot) -> None:
+        """x = RK4(x); P = Phi P Phi^T + Q."""
         self._x = _rk4_held(self._x, dt, rot, self._t_m, self._g)
-        phi = self._phi
         if dt != self._phi_dt:
-            h2 = 0.5 * dt * dt
-            self._coef = np.array([[h2], [h2], [h2], [dt], [dt], [dt]])
-            phi[0, 3] = phi[1, 4] = phi[2, 5] = dt
-            self._phi_dt = dt
-        # rows 0-2: R dt^2/2, rows 3-5: R dt, in one assignment
-        phi[0:6, 6:9] = np.array(rot + rot).reshape(6, 3) * self._coef
-        p = phi @ self._p @ phi.T
-        nominal = self.config.dt_s
-        if dt == nominal:
-            p += self._q_mat
-        else:
-            p += self._q_mat * (dt / nominal)
-        self._p = p
+            self._set_step_length(dt)
+        self._set_phi_rotation(rot)
+        self._phi_dot(self._p, self._tmp)
+        self._tmp_dot(self._phi_t, self._tmp2)
+        np.add(self._tmp2, self._q_step, out=self._p)
 
-    def _update(self, z: Measurement, thrust_ok: bool, rejected: list[RejectReason]) -> bool:
-        """Fuse the sane blocks of z; False if nothing was fused."""
-        c = self.config
-        x = self._x
-        resid: list[float] = []
-        pos = self._block(
-            z.p_ned,
-            c.p_limit_m,
-            RejectReason.POSITION_INVALID,
-            RejectReason.POSITION_OUT_OF_RANGE,
-            rejected,
+    def _set_step_length(self, dt: float) -> None:
+        """Cache what depends on the step dt (s) only: Phi's dt entries, dt^2 / 2, Q."""
+        self._phi[0, 3] = self._phi[1, 4] = self._phi[2, 5] = dt
+        nominal = self.config.dt_s
+        self._q_step = self._q_mat if dt == nominal else self._q_mat * (dt / nominal)
+        self._phi_h2 = 0.5 * dt * dt
+        self._phi_dt = dt
+
+    def _set_phi_rotation(self, r: Rot) -> None:
+        """Phi's R blocks: rows 0-2 of the d columns R dt^2/2, rows 3-5 R dt."""
+        h, t = self._phi_h2, self._phi_dt
+        r0, r1, r2, r3, r4, r5, r6, r7, r8 = r
+        # fmt: off
+        _PACK_PHI_R(
+            self._phi_r_bytes, 0,
+            h * r0, h * r1, h * r2, h * r3, h * r4, h * r5, h * r6, h * r7, h * r8,
+            t * r0, t * r1, t * r2, t * r3, t * r4, t * r5, t * r6, t * r7, t * r8,
         )
-        if pos is not None:
-            resid += [pos[0] - x[0], pos[1] - x[1], pos[2] - x[2]]
-        vel = self._block(
-            z.v_ned,
-            c.v_limit_m_s,
-            RejectReason.VELOCITY_INVALID,
-            RejectReason.VELOCITY_OUT_OF_RANGE,
-            rejected,
-        )
-        if vel is not None:
-            resid += [vel[0] - x[3], vel[1] - x[4], vel[2] - x[5]]
-        acc = self._block(
-            z.a_frd,
-            c.a_limit_m_s2,
-            RejectReason.ACCEL_INVALID,
-            RejectReason.ACCEL_OUT_OF_RANGE,
-            rejected,
-        )
-        if acc is not None and not thrust_ok:
-            acc = None
-        if acc is not None:
-            # residual of h_a = (0, 0, -t_m) + d: adding t_m to the body z reading
-            resid += [acc[0] - x[6], acc[1] - x[7], acc[2] + self._t_m - x[8]]
-        if not resid:
+        # fmt: on
+        self._phi_r[...] = self._phi_r_new
+
+    def _update(self, pos: Vec3 | None, vel: Vec3 | None, acc: Vec3 | None) -> bool:
+        """Fuse the blocks that are not None (already checked); False if nothing was fused."""
+        if pos is None and vel is None and acc is None:
             return False
+        x = self._x
         p = self._p
-        if len(resid) == N_STATE:
-            # H = I: P H^T = P, S = P + R, I - K H = I - K
-            k = _solve(p + self._r_mat, p).T  # S, P symmetric: K^T = S^-1 P
-            a_mat = self._eye - k
-            r_sel = self._r
+        s = self._s
+        if pos is not None and vel is not None and acc is not None:
+            np.add(p, self._r_mat, out=s)  # S = H P H^T + R with H = I
+            # residual of h_a = (0, 0, -t_m) + d: adding t_m to the body z reading
+            self._resid[:] = [
+                *(pos[0] - x[0], pos[1] - x[1], pos[2] - x[2]),
+                *(vel[0] - x[3], vel[1] - x[4], vel[2] - x[5]),
+                *(acc[0] - x[6], acc[1] - x[7], acc[2] + self._t_m - x[8]),
+            ]
+            _solve_into(s, p, self._k_t)  # K^T = S^-1 P: S, P symmetric (to round-off)
         else:
-            rows = self._rows(pos is not None, vel is not None, acc is not None)
-            ph_t = p[:, rows]
-            r_sel = self._r[rows]
-            s = ph_t[rows, :] + np.diag(r_sel)  # a new array: ph_t may be a view of P
-            k = _solve(s, ph_t.T).T
-            a_mat = self._eye.copy()
-            a_mat[:, rows] -= k
-        dx = (k @ np.array(resid)).tolist()
+            masks = self._missing_of((pos is not None, vel is not None, acc is not None))
+            np.multiply(p, masks.keep, out=s)
+            np.add(s, masks.r, out=s)
+            np.multiply(p, masks.keep_rows, out=self._hp)
+            self._resid[:] = self._partial_resid(pos, vel, acc)
+            _solve_into(s, self._hp, self._k_t)  # zero rows of K^T for the missing blocks
+        np.subtract(self._eye, self._k_t, out=self._a_t)
+        self._joseph_p[...] = p
+        self._gain_dot(self._joseph, self._gj)
+        dx = self._gj_dx.tolist()
         if not math.isfinite(sum(dx)):  # cannot happen with S positive definite; stay sane
             return False
-        self._x = [a + b for a, b in zip(x, dx, strict=True)]
-        # Joseph form: stays symmetric positive definite under round-off
-        p_new = a_mat @ p @ a_mat.T + (k * r_sel) @ k.T
-        self._p = 0.5 * (p_new + p_new.T)
+        self._x = [
+            *(x[0] + dx[0], x[1] + dx[1], x[2] + dx[2]),
+            *(x[3] + dx[3], x[4] + dx[4], x[5] + dx[5]),
+            *(x[6] + dx[6], x[7] + dx[7], x[8] + dx[8]),
+        ]
+        # Joseph form (A P A^T + K R K^T): stays symmetric positive definite under round-off
+        self._gj_left_dot(self._gain_t, self._tmp)
+        self._symmetrise(self._tmp, self._tmp_t)
         return True
 
-    def _rows(self, pos: bool, vel: bool, acc: bool) -> slice | npt.NDArray[np.intp]:
-        """The state rows of the present blocks: a slice when contiguous (a view, cheap)."""
-        key = (pos, vel, acc)
-        rows = self._rows_cache.get(key)
-        if rows is None:
-            idx = [3 * b + j for b, on in enumerate(key) if on for j in range(3)]
-            contiguous = idx == list(range(idx[0], idx[-1] + 1))
-            rows = slice(idx[0], idx[-1] + 1) if contiguous else np.array(idx, dtype=np.intp)
-            self._rows_cache[key] = rows
-        return rows
+    def _partial_resid(self, pos: Vec3 | None, vel: Vec3 | None, acc: Vec3 | None) -> list[float]:
+        """z - h(x) (9,) with zeros for the missing blocks."""
+        x = self._x
+        out = [0.0] * N_STATE
+        if pos is not None:
+            out[0:3] = pos[0] - x[0], pos[1] - x[1], pos[2] - x[2]
+        if vel is not None:
+            out[3:6] = vel[0] - x[3], vel[1] - x[4], vel[2] - x[5]
+        if acc is not None:
+            out[6:9] = acc[0] - x[6], acc[1] - x[7], acc[2] + self._t_m - x[8]
+        return out
 
-    @staticmethod
-    def _block(
-        value: Any,
-        limit: float,
-        invalid: RejectReason,
-        out_of_range: RejectReason,
-        rejected: list[RejectReason],
-    ) -> Vec3 | None:
-        if value is None:
-            return None
-        v = _vec3(value)
-        if v is None:
-            rejected.append(invalid)
-            return None
-        if abs(v[0]) >= limit or abs(v[1]) >= limit or abs(v[2]) >= limit:
-            rejected.append(out_of_range)
-            return None
-        return v
+    def _missing_of(self, present: tuple[bool, bool, bool]) -> _Missing:
+        masks = self._missing.get(present)
+        if masks is None:
+            masks = self._missing[present] = _Missing.of(present, self.config.r_diag)
+        return masks
+
+    def _symmetrise(self, m: FloatArray, m_t: FloatArray) -> None:
+        """P = (M + M^T) / 2 for m (9, 9) (may be P) and its transpose view m_t.
+
+        Exactly symmetric: a + b == b + a in floating point.
+        """
+        tmp = self._tmp2
+        tmp[...] = m_t  # a plain copy, then contiguous ufuncs: half the cost of m + m_t
+        np.add(tmp, m, out=self._p)
+        np.multiply(self._p, 0.5, out=self._p)
 
     def _estimate(self, rot: Rot, rejected: tuple[RejectReason, ...]) -> ObserverEstimate:
         x = self._x
         dx, dy, dz = x[6], x[7], x[8]
         lim = self.config.d_limit_m_s2
-        d_w = [
-            rot[0] * dx + rot[1] * dy + rot[2] * dz,
-            rot[3] * dx + rot[4] * dy + rot[5] * dz,
-            rot[6] * dx + rot[7] * dy + rot[8] * dz,
-        ]
-        clamped = [min(lim, max(-lim, v)) for v in d_w]
-        xa = np.array(x + clamped)  # one allocation, four views
+        wx = rot[0] * dx + rot[1] * dy + rot[2] * dz
+        wy = rot[3] * dx + rot[4] * dy + rot[5] * dz
+        wz = rot[6] * dx + rot[7] * dy + rot[8] * dz
+        # conditional expressions: min/max calls cost 0.3 us per axis here
+        cx = lim if wx > lim else -lim if wx < -lim else wx
+        cy = lim if wy > lim else -lim if wy < -lim else wy
+        cz = lim if wz > lim else -lim if wz < -lim else wz
+        xa = np.array([*x, cx, cy, cz])  # one allocation, four views
         return ObserverEstimate(
             p_ned=xa[0:3],
             v_ned=xa[3:6],
@@ -492,5 +619,29 @@ class DisturbanceObserver:
             d_ned=xa[9:12],
             covariance_diag=self._p.diagonal().copy(),
             rejected=rejected,
-            d_saturated=clamped != d_w,
+            d_saturated=cx != wx or cy != wy or cz != wz,
         )
+
+
+def _block(
+    value: Any, check: tuple[float, RejectReason, RejectReason], rejected: list[RejectReason]
+) -> Vec3 | None:
+    """The measurement block value (3,) if present and sane, else None (reason appended).
+
+    check: (limit on each component, reason if malformed or non-finite, reason if beyond).
+    """
+    if value is None:
+        return None
+    limit, invalid, out_of_range = check
+    if type(value) is np.ndarray and value.shape == (3,) and value.dtype is _F64:
+        a, b, c = value.tolist()  # the common case; NaN fails the comparisons
+        if -limit < a < limit and -limit < b < limit and -limit < c < limit:
+            return a, b, c
+    v = _vec3(value)
+    if v is None:
+        rejected.append(invalid)
+        return None
+    if abs(v[0]) >= limit or abs(v[1]) >= limit or abs(v[2]) >= limit:
+        rejected.append(out_of_range)
+        return None
+    return v

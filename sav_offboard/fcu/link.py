@@ -125,6 +125,16 @@ class FcuLink:
             if not fut.done():
                 fut.set_exception(FcuError("link closed"))
 
+    def telemetry_stamp(self, message: str) -> float:
+        """The FCU time stamp (s) of the newest sample of a stream the link keeps:
+        ATTITUDE_QUATERNION, LOCAL_POSITION_NED or HIGHRES_IMU (-inf: none yet)."""
+        sample = {
+            "ATTITUDE_QUATERNION": self.telemetry.attitude_q,
+            "LOCAL_POSITION_NED": self.telemetry.local_position,
+            "HIGHRES_IMU": self.telemetry.imu_a_frd,
+        }[message]
+        return -math.inf if sample is None else sample.t_fcu_s
+
     def add_listener(self, callback: Callable[[Any], None]) -> None:
         """Call ``callback(msg)`` for every message from the flight controller."""
         self._listeners.append(callback)

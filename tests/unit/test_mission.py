@@ -194,11 +194,18 @@ def test_grasp_mission_nominal() -> None:
     assert states(outs) == NOMINAL_GRASP
     assert events(outs) == []
     assert outs[-1].done and not world.armed
-    # observer off on the ground, in take-off and in landing; on in between
+    # observer off on the ground; on in between; in take-off and landing only clear of
+    # the ground (above takeoff.observer_height_m)
     for o in outs:
+        if o.state in (S.TAKEOFF, S.LAND):
+            continue
         expected = o.state in {S.GOTO_OBJECT, S.DESCEND, S.GRASP, S.LIFT, S.TRANSPORT,
                                S.RELEASE, S.RETURN}
         assert o.observer_on == expected, o.state
+    takeoff = [o for o in outs if o.state is S.TAKEOFF]
+    land = [o for o in outs if o.state is S.LAND]
+    assert not takeoff[0].observer_on and takeoff[-1].observer_on
+    assert land[0].observer_on and not land[-1].observer_on
     # gripper: open before take-off, closed from the grasp to the release, rest at the end
     pwm = {o.state: o.gripper_pwm_us for o in outs}
     assert pwm[S.PREFLIGHT] == pwm[S.TAKEOFF] == pwm[S.DESCEND] == 1200
@@ -310,7 +317,7 @@ def test_mocap_loss_reported_per_loss_and_lands_when_not_back() -> None:
     # it lands where it held, gripper still closed on the object until on the ground
     land = [o for o in outs if o.state is S.LAND]
     assert all(o.gripper_pwm_us == 1600 for o in land)
-    assert not land[0].observer_on and not world.armed
+    assert not land[-1].observer_on and not world.armed
 
 
 def test_fcu_link_lost_stops_commanding() -> None:

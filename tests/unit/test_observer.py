@@ -430,3 +430,103 @@ def test_default_covariances_are_the_papers():
     cfg = ObserverConfig()
     assert cfg.q_diag == pytest.approx([0.01**2 / 2] * 6 + [0.01**4.2] * 2 + [0.01**3.5])
     assert cfg.r_diag == pytest.approx([0.01**4] * 6 + [0.01**2 / 2] * 3)
+
+
+class _DenseEkf:
+    """The observer's filter written the textbook way: full matrices, explicit H, inv(S)."""
+
+    def __init__(self, cfg: ObserverConfig, x0: np.ndarray) -> None:
+        self.cfg = cfg
+        self.x = x0.astype(float)
+        self.p = np.diag([cfg.p0_var_m2] * 3 + [cfg.v0_var_m2_s2] * 3 + [cfg.d0_var_m2_s4] * 3)
+
+    def step(self, dt: float, q: np.ndarray, thrust_norm: float, z: Measurement) -> None:
+        cfg = self.cfg
+        r = quat_to_rotmat(q)
+        t_m = thrust_norm / cfg.hover_thrust_norm * G
+        f = np.zeros((9, 9))
+        f[0:3, 3:6] = np.eye(3)
+        f[3:6, 6:9] = r
+        # x' = F x + c, affine with F^3 = 0: the exact discretisation of the held inputs
+        c = np.concatenate([np.zeros(3), r @ [0.0, 0.0, -t_m] + [0.0, 0.0, G], np.zeros(3)])
+        phi = np.eye(9) + f * dt + f @ f * dt**2 / 2
+        gamma = np.eye(9) * dt + f * dt**2 / 2 + f @ f * dt**3 / 6
+        self.x = phi @ self.x + gamma @ c
+        self.p = phi @ self.p @ phi.T + np.diag(cfg.q_diag) * (dt / cfg.dt_s)
+        # (measured value, first state row, offset of h): h_a = d + (0, 0, -t_m)
+        blocks = [(z.p_ned, 0, [0.0] * 3), (z.v_ned, 3, [0.0] * 3), (z.a_frd, 6, [0, 0, -t_m])]
+        present = [(value, first, off) for value, first, off in blocks if value is not None]
+        if present:
+            rows = [first + i for _, first, _ in present for i in range(3)]
+            h = np.eye(9)[rows]
+            zeta = np.concatenate([np.asarray(value, dtype=float) for value, _, _ in present])
+            offset = np.concatenate([off for _, _, off in present])
+            r_mat = np.diag(cfg.r_diag[rows])
+            s = h @ self.p @ h.T + r_mat
+            k = self.p @ h.T @ np.linalg.inv(s)
+            self.x = self.x + k @ (zeta - (h @ self.x + offset))
+            a = np.eye(9) - k @ h
+            self.p = a @ self.p @ a.T + k @ r_mat @ k.T
+        self.p = (self.p + self.p.T) / 2
+
+
+def _random_steps(rng: np.random.Generator, n: int, obs: DisturbanceObserver):
+    """n valid (dt, q, thrust_norm, z) near the observer's own state, blocks dropped at random."""
+    for _ in range(n):
+        dt = DT if rng.random() < 0.7 else float(rng.uniform(1e-3, 0.1))
+        q = euler_to_quat(*rng.uniform(-0.6, 0.6, 2), rng.uniform(-math.pi, math.pi))
+        thr = float(rng.uniform(0.1, 0.9))
+        x = obs.state
+        present = rng.random(3) < 0.7
+        z = Measurement(
+            x[0:3] + rng.normal(0, 0.01, 3) if present[0] else None,
+            x[3:6] + rng.normal(0, 0.05, 3) if present[1] else None,
+            x[6:9] - [0, 0, thr / HOVER * G] + rng.normal(0, 0.3, 3) if present[2] else None,
+        )
+        yield dt, q, thr, z
+
+
+def test_step_matches_a_dense_textbook_ekf_over_random_steps():
+    rng = np.random.default_rng(13)
+    cfg = ObserverConfig()
+    obs = DisturbanceObserver(cfg)
+    x0 = np.concatenate([rng.normal(size=3), rng.normal(size=3), rng.normal(0, 0.5, 3)])
+    obs.reset(x0[0:3], x0[3:6], d_frd=x0[6:9])
+    ekf = _DenseEkf(cfg, x0)
+    patterns = set()
+    for dt, q, thr, z in _random_steps(rng, 400, obs):
+        patterns.add(tuple(v is not None for v in (z.p_ned, z.v_ned, z.a_frd)))
+        est = obs.step(dt, q, thr, z)
+        ekf.step(dt, q, thr, z)
+        assert est.rejected == ()
+        assert obs.state == pytest.approx(ekf.x, rel=1e-10, abs=1e-12)
+        # each covariance entry on the scale of its correlation: sigma_i sigma_j
+        sd = np.sqrt(np.diag(ekf.p))
+        assert np.all(np.abs(obs.covariance - ekf.p) <= 1e-11 * np.outer(sd, sd))
+        assert np.array_equal(obs.covariance, obs.covariance.T)
+        assert est.covariance_diag == pytest.approx(np.diag(ekf.p), rel=1e-11)
+    assert len(patterns) == 8  # every combination of present blocks, the empty one included
+
+
+def test_public_solve_fallback_gives_the_same_filter(monkeypatch):
+    import sav_offboard.observer as observer_module
+
+    default_solve = observer_module._solve_into
+    if default_solve is observer_module._solve_public:
+        pytest.skip("this numpy has no private LAPACK solve: the fallback is the default")
+
+    def run_with(solve):
+        monkeypatch.setattr(observer_module, "_solve_into", solve)
+        rng = np.random.default_rng(14)
+        obs = DisturbanceObserver()
+        out = []
+        for dt, q, thr, z in _random_steps(rng, 150, obs):
+            obs.step(dt, q, thr, z)
+            out.append((obs.state, obs.covariance))
+        return out
+
+    fast = run_with(default_solve)
+    public = run_with(observer_module._solve_public)
+    for (x_f, p_f), (x_p, p_p) in zip(fast, public, strict=True):
+        assert x_f == pytest.approx(x_p, rel=1e-12, abs=1e-14)
+        assert p_f == pytest.approx(p_p, rel=1e-10, abs=1e-18)

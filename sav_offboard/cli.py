@@ -1,0 +1,258 @@
+"""``sav-offboard``: run the daemon, fly the built-in SITL, plot a flight log.
+
+    sav-offboard [--config FILE] [--controller dompc|nmpc|pid]     # on the vehicle
+    sav-offboard --sitl [--scenario NAME] [--fast] [--summary-json FILE]
+    sav-offboard plot LOG_DIR [-o OUT_DIR]
+
+With ``--sitl`` the simulator runs as a separate process (``python -m sitl``) and the
+daemon talks to it over UDP and a pty exactly as to a vehicle.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import json
+import logging
+import math
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from sav_offboard.config import ConfigFileError, default_config_text, load_config, parse_config
+from sav_offboard.daemon import Daemon, DaemonOptions
+from sav_offboard.errors import ConfigError
+
+log = logging.getLogger("sav_offboard")
+
+DEFAULT_CONFIG_PATH = Path("/etc/sav-offboard/config.yaml")
+EXIT_OK, EXIT_FAILED, EXIT_CONFIG = 0, 1, 2
+
+
+def _deep_merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for key, value in over.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _deep_merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def sitl_mission_overlays() -> dict[str, Any]:
+    """The packaged mission overlay of each shipped SITL scenario, by scenario name."""
+    text = resources.files("sav_offboard").joinpath("sitl_missions.yaml").read_text("utf-8")
+    data = yaml.safe_load(text)
+    data.pop("version", None)
+    return data
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def sitl_config(
+    scenario: str, controller: str | None, workdir: Path, ports: dict[str, int]
+) -> dict[str, Any]:
+    """The daemon's configuration (as a dict) for flying the SITL in ``scenario``."""
+    data = yaml.safe_load(default_config_text())
+    overlays = sitl_mission_overlays()
+    if scenario in overlays:
+        data = _deep_merge(data, overlays[scenario])
+    elif not Path(scenario).is_file():
+        known = ", ".join(sorted(overlays))
+        raise ConfigError("--scenario", f"unknown scenario {scenario!r} (known: {known})")
+    wiring: dict[str, Any] = {
+        "fcu": {"url": f"udpin:127.0.0.1:{ports['onboard']}"},
+        "mocap": {"url": f"udpin:127.0.0.1:{ports['mocap']}"},
+        "gripper": {"port": str(workdir / "gripper")},
+        "log": {"dir": str(workdir / "logs")},
+    }
+    if controller is not None:
+        wiring["control"] = {"controller": controller}
+    return _deep_merge(data, wiring)
+
+
+def start_sitl(
+    scenario: str, workdir: Path, ports: dict[str, int], fast: bool, seed: int | None
+) -> subprocess.Popen[bytes]:
+    """Start ``python -m sitl`` aimed at the daemon's ports; returns the process."""
+    cmd = [
+        sys.executable, "-m", "sitl", "--scenario", scenario,
+        "--onboard-port", "0", "--gcs-port", "0",
+        "--onboard-target", f"127.0.0.1:{ports['onboard']}",
+        "--gcs-target", f"127.0.0.1:{ports['gcs']}",
+        "--mocap-target", f"127.0.0.1:{ports['mocap']}",
+        "--gripper-link", str(workdir / "gripper"),
+        "--duration", "86400",  # the daemon decides when the flight is over
+        "-v",  # mode changes and status texts into sitl.log
+    ]  # fmt: skip
+    if fast:
+        cmd.append("--lockstep")
+    if seed is not None:
+        cmd += ["--seed", str(seed)]
+    log_file = open(workdir / "sitl.log", "wb")  # noqa: SIM115 - lives as long as the process
+    return subprocess.Popen(cmd, stdout=log_file, stderr=subprocess.STDOUT)
+
+
+async def _wait_for_path(path: Path, timeout_s: float, proc: subprocess.Popen[bytes]) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not path.exists():
+        if proc.poll() is not None:
+            raise RuntimeError(f"the simulator exited with code {proc.returncode}")
+        if time.monotonic() > deadline:
+            raise RuntimeError(f"the simulator did not create {path} in {timeout_s:.0f} s")
+        await asyncio.sleep(0.05)
+
+
+class _StatusLine:
+    """A live one-line status on a terminal; plain lines elsewhere."""
+
+    def __init__(self) -> None:
+        self.tty = sys.stderr.isatty()
+        self._last = 0.0
+
+    def __call__(self, text: str) -> None:
+        if self.tty:
+            sys.stderr.write("\r\x1b[K" + text[:150])
+            sys.stderr.flush()
+        elif time.monotonic() - self._last >= 5.0:
+            self._last = time.monotonic()
+            sys.stderr.write(text + "\n")
+
+    def end(self) -> None:
+        if self.tty:
+            sys.stderr.write("\n")
+
+
+async def _run_daemon(daemon: Daemon) -> dict[str, Any]:
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        with contextlib.suppress(NotImplementedError, RuntimeError):
+            loop.add_signal_handler(sig, daemon.request_shutdown)
+    return await daemon.run()
+
+
+async def fly_sitl(args: argparse.Namespace) -> dict[str, Any]:
+    """Start the SITL, fly the scenario's mission with the daemon, return the summary."""
+    workdir = Path(tempfile.mkdtemp(prefix="sav-sitl-"))
+    ports = {name: _free_udp_port() for name in ("onboard", "gcs", "mocap")}
+    data = sitl_config(args.scenario, args.controller, workdir, ports)
+    if args.log_dir is not None:
+        data["log"]["dir"] = str(args.log_dir)
+    config = parse_config(data, f"<sitl {args.scenario}>")
+    proc = start_sitl(args.scenario, workdir, ports, fast=args.fast, seed=args.seed)
+    status = _StatusLine()
+    try:
+        await _wait_for_path(workdir / "gripper", 20.0, proc)
+        daemon = Daemon(config, DaemonOptions(fast=args.fast, status=status))
+        summary = await _run_daemon(daemon)
+    finally:
+        status.end()
+        proc.terminate()
+        try:
+            proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+    summary = {"scenario": args.scenario, **summary}
+    return summary
+
+
+def _print_summary(summary: dict[str, Any]) -> None:
+    def fmt(d: dict[str, float]) -> str:
+        return " ".join(f"{k}={v:.3f}" for k, v in d.items() if isinstance(v, float))
+
+    print(f"scenario {summary.get('scenario', '-')}, controller {summary['controller']}, "
+          f"final state {summary['final_state']}, grasped {summary['grasped']}")  # fmt: skip
+    print(f"  rmse_m    {fmt(summary['rmse_m'])}")
+    print(f"  max_err_m {fmt(summary['max_err_m'])}")
+    print(f"  solve_ms  {fmt(summary['solve_ms'])}")
+    print(f"  jitter_ms {fmt(summary['loop_jitter_ms'])}, deadline misses "
+          f"{summary['deadline_misses']}")  # fmt: skip
+    sim_s, wall_s = summary["sim_s"], summary["wall_s"]
+    speed = sim_s / wall_s if wall_s > 0 and math.isfinite(sim_s) else math.nan
+    print(f"  sim {sim_s:.1f} s in {wall_s:.1f} s wall ({speed:.1f}x)")
+    print(f"  failsafes {', '.join(summary['failsafes']) or 'none'}")
+    if summary.get("log_dir"):
+        print(f"  log {summary['log_dir']}")
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="sav-offboard", description=__doc__.split("\n")[0])
+    p.add_argument("--config", type=Path, default=None,
+                   help=f"daemon config (default {DEFAULT_CONFIG_PATH})")
+    p.add_argument("--controller", choices=("dompc", "nmpc", "pid"), default=None)
+    p.add_argument("--sitl", action="store_true", help="fly the built-in simulator")
+    p.add_argument("--scenario", default="grasp-sphere", help="SITL scenario (with --sitl)")
+    p.add_argument("--seed", type=int, default=None, help="SITL seed (with --sitl)")
+    speed = p.add_mutually_exclusive_group()
+    speed.add_argument("--fast", dest="fast", action="store_true", default=True,
+                       help="accelerated deterministic time (lock-step; default with --sitl)")
+    speed.add_argument("--realtime", dest="fast", action="store_false", help="real time")
+    p.add_argument("--summary-json", type=Path, default=None, help="write the summary here")
+    p.add_argument("--log-dir", type=Path, default=None, help="flight logs here")
+    p.add_argument("-v", "--verbose", action="count", default=0)
+    return p  # fmt: skip
+
+
+def _plot_main(argv: list[str]) -> int:
+    p = argparse.ArgumentParser(prog="sav-offboard plot", description="plot a flight log")
+    p.add_argument("log", type=Path, help="flight directory or its controller.csv")
+    p.add_argument("-o", "--out", type=Path, default=None, help="output directory")
+    args = p.parse_args(argv)
+    from sav_offboard.plot import plot_flight  # matplotlib only when plotting
+
+    out = args.out or (args.log if args.log.is_dir() else args.log.parent)
+    for path in plot_flight(args.log, out):
+        print(path)
+    return EXIT_OK
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["plot"]:
+        return _plot_main(argv[1:])
+    args = _parser().parse_args(argv)
+    logging.basicConfig(
+        level=logging.WARNING - 10 * args.verbose,
+        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
+    )
+    try:
+        if args.sitl:
+            summary = asyncio.run(fly_sitl(args))
+        else:
+            path = args.config or DEFAULT_CONFIG_PATH
+            config = load_config(path)
+            if args.controller is not None:
+                from dataclasses import replace
+
+                from sav_offboard.config import ControllerKind
+
+                control = replace(config.control, controller=ControllerKind(args.controller))
+                config = replace(config, control=control)
+            summary = asyncio.run(_run_daemon(Daemon(config, DaemonOptions())))
+    except (ConfigFileError, ConfigError) as exc:
+        print(f"sav-offboard: config: {exc}", file=sys.stderr)
+        return EXIT_CONFIG
+    except KeyboardInterrupt:
+        return EXIT_FAILED
+    _print_summary(summary)
+    if args.summary_json is not None:
+        args.summary_json.write_text(json.dumps(summary, indent=2) + "\n")
+    ok = summary["final_state"] == "DONE"
+    return EXIT_OK if ok else EXIT_FAILED
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,126 @@
+"""The control loop's clock: the same loop in the air and on the desk, only the clock differs.
+
+On a vehicle the loop ticks on the monotonic clock (``MonotonicClock``). Against a
+simulator running in lock-step, the loop follows the flight controller's own time stamps
+(``FcuClock``): a tick at time t happens once every stream the loop reads has delivered a
+sample stamped t or later, so the daemon sees the same data at the same simulated time on
+every run, however fast or slow the machine is.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+import time
+from collections.abc import Iterable
+from typing import Any, Protocol
+
+log = logging.getLogger(__name__)
+
+
+class LoopClock(Protocol):
+    """What the control loop needs of a clock (seconds)."""
+
+    def now(self) -> float:
+        """Current time, s."""
+        ...
+
+    async def next_tick(self, deadline_s: float) -> float:
+        """Wait for the next control step, due at ``deadline_s``; return its time, s."""
+        ...
+
+
+class MonotonicClock:
+    """The monotonic clock; ticks at absolute deadlines."""
+
+    def now(self) -> float:
+        return time.monotonic()
+
+    async def next_tick(self, deadline_s: float) -> float:
+        delay = deadline_s - time.monotonic()
+        if delay > 0:
+            await asyncio.sleep(delay)
+        return time.monotonic()
+
+
+# The stamp of each message, in seconds of the FCU's boot time.
+_STAMPS = {
+    "HIGHRES_IMU": lambda m: m.time_usec * 1e-6,
+    "ATTITUDE_QUATERNION": lambda m: m.time_boot_ms * 1e-3,
+    "LOCAL_POSITION_NED": lambda m: m.time_boot_ms * 1e-3,
+    "ATTITUDE": lambda m: m.time_boot_ms * 1e-3,
+}
+
+
+class FcuClock:
+    """Time taken from the flight controller's message stamps (simulation, lock-step).
+
+    ``observe(msg)`` is fed every message from the FCU. A tick comes when every ``gate``
+    stream has delivered a sample newer than at the previous tick: one simulator step,
+    whatever the streams' phases. ``now()`` is the newest stamp all gate streams have
+    reached. When the stamps stop (a cut link, a stopped simulator), ticks go on at the
+    wall clock's pace after ``stall_s``, and time with them, so that the loop can notice
+    the loss and act on it.
+    """
+
+    def __init__(self, gate: Iterable[str], period_s: float, stall_s: float = 0.5) -> None:
+        self._period_s = period_s
+        self._stall_s = stall_s
+        self._latest: dict[str, float] = {}
+        self._at_tick: dict[str, float] = {}
+        self._stall_extra_s = 0.0
+        self._waiter: asyncio.Future[None] | None = None
+        self.newest_s = -math.inf
+        """The newest stamp of any stamped message, gate or not, s."""
+        self.set_gate(gate)
+
+    def set_gate(self, gate: Iterable[str]) -> None:
+        """Which streams must all have moved on for a tick."""
+        names = tuple(gate)
+        for name in names:
+            if name not in _STAMPS:
+                raise ValueError(f"{name} carries no time stamp the clock can read")
+        old = self._latest
+        self._latest = {name: old.get(name, -math.inf) for name in names}
+        self._at_tick = {name: self._at_tick.get(name, -math.inf) for name in names}
+
+    def observe(self, msg: Any) -> None:
+        """Take the stamp of a message from the FCU (others are ignored)."""
+        name = msg.get_type()
+        stamp = _STAMPS.get(name)
+        if stamp is None:
+            return
+        t = stamp(msg)
+        self.newest_s = max(self.newest_s, t)
+        if name not in self._latest:
+            return
+        self._latest[name] = max(self._latest[name], t)
+        if self._waiter is not None and not self._waiter.done() and self._stepped():
+            self._waiter.set_result(None)
+
+    def _stepped(self) -> bool:
+        return all(self._latest[n] > self._at_tick[n] for n in self._latest)
+
+    def now(self) -> float:
+        stamped = min(self._latest.values()) if self._latest else -math.inf
+        if not math.isfinite(stamped):  # before the gate streams began
+            stamped = self.newest_s if math.isfinite(self.newest_s) else 0.0
+        return stamped + self._stall_extra_s
+
+    async def next_tick(self, deadline_s: float) -> float:
+        while not self._stepped():
+            self._waiter = asyncio.get_running_loop().create_future()
+            try:
+                await asyncio.wait_for(self._waiter, self._stall_s)
+            except TimeoutError:
+                # Stamps stopped: tick on the wall clock, time going on with it.
+                log.info("fcu clock: no new step for %.1f s (gate %s, newest %.3f)",
+                         self._stall_s, self._latest, self.newest_s)
+                self._stall_extra_s += self._stall_s
+                return self.now()
+            finally:
+                self._waiter = None
+        self._stall_extra_s = 0.0
+        self._at_tick = dict(self._latest)
+        return self.now()

@@ -1,0 +1,540 @@
+"""The sav-offboard daemon: one asyncio loop flying the mission through the FCU.
+
+Tasks on one event loop: the FCU link and the mocap input (reader callbacks), the
+gripper link, the 100 Hz control loop (absolute deadlines; overruns counted), the 1 Hz
+heartbeat, the log writer and systemd notification. The control loop is the only writer
+of commands; everything it reads sits in "latest value" slots.
+
+Per tick: read the newest samples -> observer step -> mission step -> controller ->
+SET_ATTITUDE_TARGET -> log. Requests of the mission (offboard, arm, disarm, land) run
+as background commands with acks, never inside the tick.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from sav_offboard.clock import FcuClock, LoopClock, MonotonicClock
+from sav_offboard.config import ControllerKind, DaemonConfig
+from sav_offboard.control.nmpc import Nmpc
+from sav_offboard.control.pid import PidController
+from sav_offboard.control.types import (
+    AttitudeThrustCommand,
+    CommandStatus,
+    ReferenceSample,
+    VehicleState,
+)
+from sav_offboard.fcu.link import FcuError, FcuLink
+from sav_offboard.flightlog import ControllerRecord, FlightLog
+from sav_offboard.frames import GRAVITY_M_S2, FloatArray, quat_to_euler
+from sav_offboard.gripper import GripperError, GripperLink
+from sav_offboard.mission import Mission
+from sav_offboard.mission_types import CommandMode, MissionInputs, MissionOutput, MissionState
+from sav_offboard.mocap import MocapInput, MocapPose
+from sav_offboard.observer import DisturbanceObserver, Measurement
+from sav_offboard.sdnotify import Notifier
+from sav_offboard.summary import FlightStats
+
+log = logging.getLogger(__name__)
+
+MAV_CMD_COMPONENT_ARM_DISARM = 400
+MAV_CMD_DO_SET_MODE = 176
+MAV_CMD_NAV_LAND = 21
+MAV_RESULT_ACCEPTED = 0
+MAV_LANDED_STATE_ON_GROUND = 1
+
+# Streams the loop reads, at the loop's rate (message id, name).
+_STREAMS = ((31, "ATTITUDE_QUATERNION"), (105, "HIGHRES_IMU"), (32, "LOCAL_POSITION_NED"))
+_SLOW_STREAMS = ((245, 5.0), (1, 0.0))  # EXTENDED_SYS_STATE 5 Hz; SYS_STATUS at its default
+_TRACKING_STATES = frozenset(
+    {MissionState.HOVER, MissionState.TRAJECTORY, MissionState.GOTO_OBJECT,
+     MissionState.TRANSPORT, MissionState.RETURN, MissionState.GOTO_START}
+)  # fmt: skip
+_REQUEST_RETRY_S = 1.0
+_FRESH_S = 0.5  # a telemetry sample older than this is not used
+_WATCHDOG_PERIOD_S = 0.25  # wall clock; the unit's WatchdogSec is 2 s
+
+
+@dataclass(frozen=True)
+class DaemonOptions:
+    """How the daemon runs. fast: follow the FCU's time stamps (simulation in lock-step)
+    instead of the monotonic clock; also send a TIMESYNC each tick, which a lock-step
+    simulator takes as the step to advance."""
+
+    fast: bool = False
+    status: Callable[[str], None] | None = None
+    setup_timeout_s: float = 30.0
+
+
+class Daemon:
+    """Flies ``config.mission`` through the FCU; ``await run()`` returns the summary."""
+
+    def __init__(self, config: DaemonConfig, options: DaemonOptions | None = None) -> None:
+        self.config = config
+        self.options = options or DaemonOptions()
+        cfg = config
+        self.period_s = cfg.control.dt_s
+        self.clock: LoopClock
+        if self.options.fast:
+            self._fcu_clock: FcuClock | None = FcuClock(["ATTITUDE"], self.period_s)
+            self.clock = self._fcu_clock
+        else:
+            self._fcu_clock = None
+            self.clock = MonotonicClock()
+        self.flight_log: FlightLog | None = None
+        self.fcu = FcuLink(
+            cfg.fcu.pymavlink_url,
+            source_system=cfg.fcu.sysid,
+            source_component=cfg.fcu.compid,
+            target_system=cfg.fcu.target_sysid,
+            on_packet=self._log_packet,
+            clock=self._now,
+        )
+        if self._fcu_clock is not None:
+            self.fcu.add_listener(self._fcu_clock.observe)
+        self.mocap = MocapInput(
+            cfg.mocap.pymavlink_url,
+            clock=self._now,
+            on_pose=self._forward_pose if cfg.mocap.forward_to_fcu else None,
+        )
+        self.gripper = GripperLink(
+            cfg.gripper.port, cfg.gripper.baud, cfg.gripper.timeout_s, clock=self._now
+        )
+        self.notifier = Notifier()
+        self.stats = FlightStats()
+        self.hover_thrust_norm = cfg.fcu.hover_thrust_norm
+        self._setup_done = False
+        self._tick_done = asyncio.Event()
+        self._watchdog_wall_s = -math.inf
+        self._last_tick_s = -math.inf
+        self._shutdown = False
+        self._gripper_applied_us: int | None = None
+        self._gripper_failed_us: int | None = None
+        self._gripper_busy = False
+        self._request_sent_s: dict[str, float] = {}
+        self._request_tasks: set[asyncio.Task[Any]] = set()
+        self._last_samples: dict[str, float] = {}
+        self._last_command: AttitudeThrustCommand | None = None
+        self._prev_observer_on = False
+        self.grasped = False
+        self._build_controllers()
+
+    # -- construction --------------------------------------------------------------------
+    def _build_controllers(self) -> None:
+        core = self.config.control.core.with_hover_thrust(self.hover_thrust_norm)
+        self.observer = DisturbanceObserver(core.observer)
+        kind = self.config.control.controller
+        self.controller: Nmpc | PidController
+        if kind is ControllerKind.PID:
+            self.controller = PidController(core.pid)
+        else:
+            self.controller = Nmpc(core.nmpc)
+        self.use_observer = kind is ControllerKind.DOMPC
+        self.mission = Mission(self.config.mission)
+
+    def _now(self) -> float:
+        return self.clock.now()
+
+    def _forward_pose(self, pose: MocapPose) -> None:
+        """Mocap to the FCU's EKF as external vision, at the mocap rate: PX4's EKF2 fuses
+        VISION_POSITION_ESTIMATE, not ATT_POS_MOCAP."""
+        if not self.fcu.connection.is_open or self.fcu.flavour is None:
+            return
+        roll, pitch, yaw = quat_to_euler(pose.q_ned_frd)
+        self.fcu.send_vision_position(int(pose.t_local_s * 1e6), pose.p_ned, roll, pitch, yaw)
+
+    def _log_packet(self, packet: bytes, _sent: bool) -> None:
+        if self.flight_log is not None:
+            self.flight_log.record_mavlink(packet, time.time())
+
+    # -- start-up ------------------------------------------------------------------------
+    async def _wait_heartbeat(self) -> None:
+        """Wait (wall clock) for the autopilot's first heartbeat: it names the flavour, and
+        a ``udpin`` link can only answer a peer it has heard."""
+        deadline = time.monotonic() + self.options.setup_timeout_s
+        while self.fcu.flavour is None:
+            if time.monotonic() > deadline:
+                raise FcuError(
+                    f"no heartbeat from the flight controller on {self.fcu.connection.url}"
+                )
+            await asyncio.sleep(0.01)
+
+    def _setup_finished(self, task: asyncio.Task[None]) -> None:
+        if not task.cancelled() and task.exception() is not None:
+            log.error("start-up failed: %s", task.exception())
+            self._finished = True
+
+    async def _setup(self) -> None:
+        """Ask for the streams, read the hover thrust; runs beside the control loop, whose
+        mission waits in its preflight checks until this is done."""
+        flavour = self.fcu.flavour
+        assert flavour is not None
+        rate_hz = 1.0 / self.period_s
+        for msg_id, _name in _STREAMS:
+            result = await self.fcu.set_message_rate(msg_id, rate_hz)
+            if result != MAV_RESULT_ACCEPTED:
+                log.warning("message %d at %.0f Hz refused (result %d)", msg_id, rate_hz, result)
+        for msg_id, hz in _SLOW_STREAMS:
+            if hz > 0:
+                await self.fcu.set_message_rate(msg_id, hz)
+        if self._fcu_clock is not None:
+            await self._gate_on_streams(self._fcu_clock)
+        if self.config.fcu.hover_thrust_from_fcu:
+            try:
+                self.hover_thrust_norm = await self.fcu.read_param(flavour.hover_thrust_param)
+            except FcuError as exc:
+                log.warning("%s; hover thrust %.2f from the config", exc, self.hover_thrust_norm)
+            self._build_controllers()
+        log.info(
+            "fcu: %s, hover thrust %.3f, controller %s",
+            flavour.name, self.hover_thrust_norm, self.config.control.controller.value,
+        )
+        self._setup_done = True
+        self.notifier.ready("links up")
+
+    async def _gate_on_streams(self, clock: FcuClock) -> None:
+        """Tick on every stream the loop reads, once each arrives at every step: a stream
+        still at its old rate would leave a step without a sample, and a lock-step
+        simulator waiting for the step token."""
+        names = [name for _, name in _STREAMS]
+        steady = 0
+        last: dict[str, float] = {}
+        while steady < 5:
+            await self._tick_done.wait()
+            self._tick_done.clear()
+            now = {n: self.fcu.telemetry_stamp(n) for n in names}
+            moved = all(now[n] > last.get(n, -math.inf) for n in names)
+            steady = steady + 1 if moved else 0
+            last = now
+        clock.set_gate(names)
+
+    # -- the control loop ----------------------------------------------------------------
+    def _fresh(self, sample: Any, now: float) -> bool:
+        return sample is not None and now - sample.t_local_s <= _FRESH_S
+
+    def _new(self, name: str, sample: Any) -> bool:
+        """True once per sample: has it arrived since the last tick?"""
+        if sample is None:
+            return False
+        if self._last_samples.get(name) == sample.t_local_s:
+            return False
+        self._last_samples[name] = sample.t_local_s
+        return True
+
+    def _inputs(self, now: float) -> tuple[MissionInputs, VehicleState | None, Measurement]:
+        tel = self.fcu.telemetry
+        hb_ok = self._fresh(tel.heartbeat, now) or (
+            tel.heartbeat is not None
+            and now - tel.heartbeat.t_local_s < self.config.fcu.heartbeat_timeout_s
+        )
+        lpos = tel.local_position if self._fresh(tel.local_position, now) else None
+        att = tel.attitude_q if self._fresh(tel.attitude_q, now) else None
+        pose = self.mocap.latest
+        mocap_age = self.mocap.age_s(now)
+        mocap_fresh = mocap_age <= self.config.mocap.stale_s
+        p_ned: FloatArray | None = None
+        if mocap_fresh and pose is not None:
+            p_ned = pose.p_ned
+        elif lpos is not None:
+            p_ned = lpos.value[:3]
+        v_ned = lpos.value[3:] if lpos is not None else None
+        q = att.value if att is not None else (pose.q_ned_frd if pose is not None else None)
+        state = None
+        if p_ned is not None and v_ned is not None and q is not None:
+            state = VehicleState(p_ned=p_ned, v_ned=v_ned, q_ned_frd=q)
+        z = Measurement(
+            p_ned=pose.p_ned if self._new("mocap", pose) and pose is not None else None,
+            v_ned=v_ned if self._new("lpos", tel.local_position) else None,
+            a_frd=tel.imu_a_frd.value if self._new("imu", tel.imu_a_frd) else None,  # type: ignore[union-attr]
+        )
+        status = self.gripper.latest_status()
+        flavour = self.fcu.flavour
+        custom_mode = tel.custom_mode
+        landed = None
+        if tel.landed_state is not None:
+            landed = tel.landed_state.value == MAV_LANDED_STATE_ON_GROUND
+        inputs = MissionInputs(
+            p_ned=p_ned if p_ned is not None else np.full(3, math.nan),
+            v_ned=v_ned if v_ned is not None else np.full(3, math.nan),
+            fcu_connected=hb_ok and self._setup_done,
+            armed=tel.armed,
+            in_offboard=bool(
+                flavour is not None and custom_mode is not None and flavour.is_offboard(custom_mode)
+            ),
+            mocap_age_s=mocap_age,
+            estimator_ok=lpos is not None and att is not None,
+            gripper_ok=status is not None and status.age_s <= self.config.gripper.status_stale_s,
+            gripper_pressure_kpa=status.pressure_kpa if status is not None else math.nan,
+            gripper_applied_us=self._gripper_applied_us,
+            gripper_failed_us=self._gripper_failed_us,
+            solver_ok=self._last_command is None or self._last_command.ok,
+            d_ned=None,
+            landed=landed,
+            shutdown_requested=self._shutdown,
+            yaw_rad=quat_to_euler(q)[2] if q is not None else math.nan,
+        )
+        return inputs, state, z
+
+    def _command(
+        self, out: MissionOutput, state: VehicleState | None, d_ned: FloatArray, now: float
+    ) -> tuple[AttitudeThrustCommand | None, ReferenceSample | None]:
+        mode = out.command_mode
+        if mode is CommandMode.NONE:
+            return None, None
+        yaw = quat_to_euler(state.q_ned_frd)[2] if state is not None else 0.0
+        idle = AttitudeThrustCommand(
+            0.0, 0.0, yaw, self.config.control.idle_thrust_norm,
+            self.config.control.idle_thrust_norm / self.hover_thrust_norm * GRAVITY_M_S2,
+        )
+        if mode is CommandMode.IDLE or out.reference is None or state is None:
+            return idle, None
+        ref = out.reference
+        sample = ref.sample(out.t_s)
+        if isinstance(self.controller, Nmpc):
+            n = self.controller.horizon_steps + 1
+            horizon = ref.horizon(out.t_s, n, self.controller.stage_dt_s)
+            cmd = self.controller.solve(state, horizon, d_ned)
+        else:
+            cmd = self.controller.solve(state, sample, d_ned, now)
+        return cmd, sample
+
+    async def _control_loop(self) -> None:
+        dt = self.period_s
+        clock = self.clock
+        next_t = clock.now()
+        first = True
+        last_status_t = -math.inf
+        while True:
+            if first:
+                now, first = clock.now(), False  # the token of this tick starts the stepping
+            else:
+                now = await clock.next_tick(next_t)
+            jitter = 0.0 if self.options.fast else now - next_t
+            if jitter > dt:  # overran at least one whole period: skip, don't bunch up
+                missed = int(jitter // dt)
+                self.stats.deadline_misses += missed
+                next_t += missed * dt
+            if self.options.fast:
+                # Everything of this step has arrived: read it all before deciding.
+                self.fcu.connection.read_available()
+                self.mocap.connection.read_available()
+            self._tick(now, jitter)
+            self._tick_done.set()
+            if self._finished:
+                return
+            if now - last_status_t >= (0.2 if self.options.status else 1.0):
+                last_status_t = now
+                self._report_status(now)
+            next_t = (now if self.options.fast else next_t) + dt
+
+    _finished = False
+
+    def _tick(self, now: float, jitter: float) -> None:
+        inputs, state, z = self._inputs(now)
+        q = state.q_ned_frd if state is not None else None
+        est = None
+        thrust_norm = self._last_command.thrust_norm if self._last_command else 0.0
+        if q is not None:
+            # The time since the last step, not the nominal period: ticks jitter.
+            dt = min(max(now - self._last_tick_s, 0.5 * self.period_s), 5 * self.period_s)
+            est = self.observer.step(dt, q, thrust_norm, z)
+        self._last_tick_s = now
+        if est is not None:
+            inputs = replace(inputs, d_ned=est.d_ned)
+        out = self.mission.step(now, inputs)
+        lifted_off = (
+            out.state is MissionState.TAKEOFF and out.observer_on and not self._prev_observer_on
+        )
+        if lifted_off and state is not None:
+            # Ground contact is no disturbance to carry into the air: start afresh.
+            self.observer.reset(state.p_ned, state.v_ned)
+            est = None
+        self._prev_observer_on = out.observer_on
+        apply_d = self.use_observer and out.observer_on and est is not None
+        d_ned = est.d_ned if apply_d and est is not None else np.zeros(3)
+        cmd, ref_sample = self._command(out, state, d_ned, now)
+        if cmd is not None:
+            self.fcu.send_attitude_target(int(now * 1e3), cmd.q_ned_frd, cmd.thrust_norm)
+        elif self.options.fast:
+            # No setpoint this tick: a TIMESYNC is the lock-step simulator's step instead
+            # (one step token per tick, never two).
+            self._send_timesync(now)
+        self._last_command = cmd if cmd is not None else self._last_command
+        self._requests(out)
+        self._gripper(out)
+        if out.failsafe is not None:
+            log.warning("failsafe: %s", out.failsafe.value)
+            self.stats.add_failsafe(out.failsafe.name)
+        if out.state is MissionState.LIFT or out.state is MissionState.TRANSPORT:
+            self.grasped = True
+        tracked = out.command_mode is CommandMode.TRACK
+        self.stats.add_step(
+            p_ned=state.p_ned if state is not None else np.full(3, math.nan),
+            ref_p_ned=ref_sample.p_ned if ref_sample is not None else None,
+            tracking=out.state in _TRACKING_STATES and state is not None,
+            solve_time_s=cmd.solve_time_s if tracked and cmd is not None else None,
+            jitter_s=jitter,
+            state=out.state.name,
+        )
+        if self.flight_log is not None and state is not None and cmd is not None:
+            if ref_sample is None:
+                ref_sample = ReferenceSample(now, state.p_ned, np.zeros(3), np.zeros(3))
+            self.flight_log.record_controller(
+                ControllerRecord(
+                    t_s=now, state=state, reference=ref_sample,
+                    d_ned=d_ned, command=cmd, observer_on=bool(apply_d),
+                    mission_state=out.state.name,
+                    failsafe=out.active_failsafe.name if out.active_failsafe else "",
+                    gripper_pwm_us=float(out.gripper_pwm_us),
+                    gripper_p_kpa=inputs.gripper_pressure_kpa,
+                )
+            )  # fmt: skip
+        if cmd is not None and cmd.status is not CommandStatus.OK:
+            log.warning("controller: %s %s", cmd.status.value, cmd.detail)
+        wall = time.monotonic()
+        if wall - self._watchdog_wall_s >= _WATCHDOG_PERIOD_S:
+            # From the loop itself, not a side task: a stalled loop gets restarted.
+            self._watchdog_wall_s = wall
+            self.notifier.watchdog()
+        self._last_out = out
+        if out.done:
+            self._finished = True
+
+    # -- requests to the FCU -------------------------------------------------------------
+    def _requests(self, out: MissionOutput) -> None:
+        flavour = self.fcu.flavour
+        if flavour is None:
+            return
+        wanted: list[tuple[str, int, tuple[float, ...]]] = []
+        if out.request_offboard:
+            m = flavour.offboard_mode()
+            wanted.append(("offboard", MAV_CMD_DO_SET_MODE, (m.param1, m.param2, m.param3)))
+        if out.request_arm:
+            wanted.append(("arm", MAV_CMD_COMPONENT_ARM_DISARM, (1.0,)))
+        if out.request_disarm:
+            force = flavour.force_disarm_magic if out.force_disarm else 0.0
+            wanted.append(("disarm", MAV_CMD_COMPONENT_ARM_DISARM, (0.0, force)))
+        if out.request_land_fcu:
+            wanted.append(("land", MAV_CMD_NAV_LAND, ()))
+        now = self.clock.now()  # the loop's clock: the same pace in simulation
+        for name, command, params in wanted:
+            if now - self._request_sent_s.get(name, -math.inf) < _REQUEST_RETRY_S:
+                continue
+            self._request_sent_s[name] = now
+            task = asyncio.create_task(self._send_request(name, command, params))
+            self._request_tasks.add(task)
+            task.add_done_callback(self._request_tasks.discard)
+
+    async def _send_request(self, name: str, command: int, params: tuple[float, ...]) -> None:
+        try:
+            result = await self.fcu.command(command, *params, timeout_s=0.5, retries=1)
+        except FcuError as exc:
+            log.info("%s: %s", name, exc)
+            return
+        if result != MAV_RESULT_ACCEPTED:
+            log.info("%s refused by the FCU (MAV_RESULT %d)", name, result)
+
+    def _gripper(self, out: MissionOutput) -> None:
+        want = out.gripper_pwm_us
+        if self._gripper_busy or want in (self._gripper_applied_us, self._gripper_failed_us):
+            return
+        self._gripper_busy = True
+        task = asyncio.create_task(self._set_gripper(want))
+        self._request_tasks.add(task)
+        task.add_done_callback(self._request_tasks.discard)
+
+    async def _set_gripper(self, us: int) -> None:
+        try:
+            await self.gripper.set_pwm(us)
+        except GripperError as exc:
+            log.warning("gripper: PWM %d failed: %s", us, exc)
+            self._gripper_failed_us = us
+        else:
+            self._gripper_applied_us = us
+            self._gripper_failed_us = None
+        finally:
+            self._gripper_busy = False
+
+    # -- time sync, heartbeat, status ------------------------------------------------------
+    def _send_timesync(self, now: float) -> None:
+        self.fcu.mav.timesync_send(0, int(now * 1e9) if math.isfinite(now) else 0)
+
+    async def _heartbeat_loop(self) -> None:
+        while True:
+            with contextlib.suppress(Exception):
+                self.fcu.send_heartbeat()
+            await asyncio.sleep(1.0)
+
+    async def _log_loop(self) -> None:
+        while True:
+            await asyncio.sleep(0.5)
+            if self.flight_log is not None:
+                await asyncio.to_thread(self.flight_log.drain)
+
+    def _report_status(self, now: float) -> None:
+        out = getattr(self, "_last_out", None)
+        if out is None:
+            return
+        text = out.status_text
+        self.notifier.status(text)
+        if self.options.status is not None:
+            cmd = self._last_command
+            solve_ms = cmd.solve_time_s * 1e3 if cmd is not None else math.nan
+            self.options.status(f"t={now:7.2f}s {text} | solve {solve_ms:5.2f} ms")
+
+    def request_shutdown(self) -> None:
+        """SIGTERM: land and finish."""
+        self._shutdown = True
+
+    # -- run -------------------------------------------------------------------------------
+    async def run(self) -> dict[str, Any]:
+        """Fly the mission; returns the summary. Shutdown (land, close) is in ``finally``."""
+        cfg = self.config
+        wall0 = time.monotonic()
+        if cfg.log.enabled:
+            self.flight_log = FlightLog.create(cfg.log.dir, time.time())
+        self.fcu.open()
+        self.mocap.open()
+        await self.gripper.start()
+        tasks = [
+            asyncio.create_task(self._heartbeat_loop(), name="heartbeat"),
+            asyncio.create_task(self._log_loop(), name="log"),
+        ]
+        sim_t0 = math.nan
+        try:
+            await self._wait_heartbeat()
+            setup = asyncio.create_task(self._setup(), name="setup")
+            tasks.append(setup)
+            setup.add_done_callback(self._setup_finished)
+            sim_t0 = self.clock.now()
+            await self._control_loop()
+            if setup.done() and setup.exception() is not None:
+                raise setup.exception()  # type: ignore[misc]
+        finally:
+            self.notifier.stopping()
+            for task in [*tasks, *self._request_tasks]:
+                task.cancel()
+            await asyncio.gather(*tasks, *self._request_tasks, return_exceptions=True)
+            await self.gripper.close()
+            self.fcu.close()
+            self.mocap.close()
+            if self.flight_log is not None:
+                self.flight_log.drain()
+                self.flight_log.close()
+        return self.stats.summary(
+            controller=cfg.control.controller.value,
+            grasped=self.grasped,
+            sim_s=self.clock.now() - sim_t0 if math.isfinite(sim_t0) else math.nan,
+            wall_s=time.monotonic() - wall0,
+            final_state=self.mission.state.name,
+            log_dir=str(self.flight_log.directory) if self.flight_log is not None else None,
+        )

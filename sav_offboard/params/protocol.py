@@ -1,0 +1,376 @@
+"""The MAVLink parameter protocol client over pymavlink: find the vehicle, read, set.
+
+``ParamClient`` opens a device URL as pymavlink takes it (``udpin:0.0.0.0:14550``,
+``udpout:HOST:PORT``, ``tcp:HOST:PORT``, ``/dev/ttyACM0,57600``), sends as a ground
+station does (system 255, component 190 = MAV_COMP_ID_MISSIONPLANNER, the ids
+QGroundControl uses; heartbeat MAV_TYPE_GCS once a second), waits for the autopilot's
+HEARTBEAT, asks for AUTOPILOT_VERSION, and from the two picks the integer encoding
+(``encoding.choose_encoding``: PX4 bytewise, ArduPilot C cast). The transfers themselves
+are the I/O-free machines of ``sav_offboard.params.transfer``; this module only moves
+their requests and the vehicle's PARAM_VALUEs.
+
+A link that goes silent (no message from the vehicle for ``link_timeout_s``) ends any
+transfer with ``LinkLost``.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+os.environ.setdefault("MAVLINK20", "1")  # send MAVLink 2 like every current ground station
+
+from pymavlink import mavutil
+
+from sav_offboard.params.encoding import (
+    MAV_AUTOPILOT_ARDUPILOTMEGA,
+    MAV_AUTOPILOT_PX4,
+    ParamEncoding,
+    ParamValue,
+    choose_encoding,
+)
+from sav_offboard.params.transfer import (
+    FetchAll,
+    ParamErrorMsg,
+    ParamValueMsg,
+    ReadNames,
+    Request,
+    RequestList,
+    RequestRead,
+    RetryPolicy,
+    SetMany,
+    SetParam,
+    SetRequest,
+    SetResult,
+    TransferError,
+)
+
+mavlink = mavutil.mavlink
+
+GCS_SYSTEM_ID = 255
+GCS_COMPONENT_ID = 190
+"""MAV_COMP_ID_MISSIONPLANNER: a ground-station tool, as QGroundControl sends."""
+_MAV_AUTOPILOT_INVALID = 8
+_MAV_TYPE_GCS = 6
+_MAV_MODE_FLAG_SAFETY_ARMED = 128
+_MAV_CMD_REQUEST_MESSAGE = 512
+_MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES = 520
+_MSG_ID_AUTOPILOT_VERSION = 148
+_POLL_MAX_S = 0.05
+
+Progress = Callable[[int, int | None], None]
+"""Called as transfers advance: (items done, items in all or None while unknown)."""
+
+
+class LinkError(RuntimeError):
+    """The device cannot be opened, or no autopilot answers on it."""
+
+
+class LinkLost(LinkError):
+    """The vehicle went silent in the middle of a transfer. From ``set_many``,
+    ``results`` holds what became of each value up to then (outcome None: unknown)."""
+
+    def __init__(self, message: str, results: list[SetResult] | None = None) -> None:
+        super().__init__(message)
+        self.results = results
+
+
+@dataclass(frozen=True)
+class LinkConfig:
+    """Where and how to talk.
+
+    device: pymavlink URL or ``PATH,BAUD`` for a serial port.
+    source_system / source_component: our ids (255 / 190, a ground station).
+    target_system / target_component: the autopilot to talk to (None: the first
+    autopilot heartbeat heard decides).
+    connect_timeout_s: wait for the autopilot's heartbeat, s.
+    link_timeout_s: silence from the vehicle that counts as a lost link, s.
+    policy: timeouts, retries and window of the transfers.
+    """
+
+    device: str
+    source_system: int = GCS_SYSTEM_ID
+    source_component: int = GCS_COMPONENT_ID
+    target_system: int | None = None
+    target_component: int | None = None
+    connect_timeout_s: float = 10.0
+    link_timeout_s: float = 5.0
+    policy: RetryPolicy = field(default_factory=RetryPolicy)
+
+
+@dataclass(frozen=True)
+class VehicleInfo:
+    """The autopilot found: ids, HEARTBEAT autopilot and type, armed state,
+    AUTOPILOT_VERSION capabilities and flight software version (None if it never
+    answered), and the encoding chosen from them."""
+
+    system_id: int
+    component_id: int
+    autopilot: int
+    vehicle_type: int
+    armed: bool
+    capabilities: int | None
+    flight_sw_version: int | None
+    encoding: ParamEncoding
+
+    @property
+    def stack(self) -> str:
+        """The firmware as QGroundControl names it in a file header."""
+        if self.autopilot == MAV_AUTOPILOT_PX4:
+            return "PX4 Pro"
+        if self.autopilot == MAV_AUTOPILOT_ARDUPILOTMEGA:
+            return "ArduPilot"
+        return f"MAV_AUTOPILOT {self.autopilot}"
+
+    @property
+    def version(self) -> str | None:
+        """``major.minor.patch`` from flight_sw_version, or None."""
+        v = self.flight_sw_version
+        if not v:
+            return None
+        return f"{(v >> 24) & 0xFF}.{(v >> 16) & 0xFF}.{(v >> 8) & 0xFF}"
+
+
+def open_device(device: str, source_system: int, source_component: int) -> Any:
+    """A pymavlink connection for ``device``; ``PATH,BAUD`` opens a serial port at BAUD.
+    LinkError if it cannot be opened."""
+    kwargs: dict[str, Any] = {}
+    path, sep, baud = device.rpartition(",")
+    if sep and ":" not in device and baud.isdigit():
+        device, kwargs["baud"] = path, int(baud)
+    try:
+        conn = mavutil.mavlink_connection(
+            device, source_system=source_system, source_component=source_component, **kwargs)
+    except Exception as e:  # pymavlink raises OSError, SerialException, ValueError...
+        raise LinkError(f"{device}: cannot open: {e}") from e
+    conn.mav.robust_parsing = True
+    return conn
+
+
+class ParamClient:
+    """One device, one autopilot: ``connect()`` then ``read_all``, ``read``, ``set_many``.
+
+    A context manager; ``close()`` releases the port.
+    """
+
+    def __init__(self, config: LinkConfig, clock: Callable[[], float] = time.monotonic) -> None:
+        self.config = config
+        self.vehicle: VehicleInfo | None = None
+        self._clock = clock
+        self._conn: Any = None
+        self._last_rx_s = 0.0
+        self._last_hb_sent_s = -1e9
+
+    def __enter__(self) -> ParamClient:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Close the connection (idempotent)."""
+        if self._conn is not None:
+            try:
+                self._conn.close()
+            finally:
+                self._conn = None
+
+    # -- the link ------------------------------------------------------------------------
+
+    def _open(self) -> Any:
+        if self._conn is None:
+            c = self.config
+            self._conn = open_device(c.device, c.source_system, c.source_component)
+        return self._conn
+
+    def _heartbeat(self, now_s: float) -> None:
+        if now_s - self._last_hb_sent_s >= 1.0:
+            self._last_hb_sent_s = now_s
+            self._conn.mav.heartbeat_send(_MAV_TYPE_GCS, _MAV_AUTOPILOT_INVALID, 0, 0,
+                                          mavlink.MAV_STATE_ACTIVE)
+
+    def _recv(self, timeout_s: float) -> Any:
+        """The next good message within ``timeout_s`` (<= 0: only one already there)."""
+        try:
+            if timeout_s <= 0.0:
+                msg = self._conn.recv_match(blocking=False)
+            else:
+                msg = self._conn.recv_match(blocking=True, timeout=timeout_s)
+        except OSError as e:  # a serial port unplugged, a TCP peer gone
+            raise LinkLost(f"{self.config.device}: {e}") from e
+        if msg is None or msg.get_type() == "BAD_DATA":
+            return None
+        return msg
+
+    def _from_vehicle(self, msg: Any) -> bool:
+        v = self.vehicle
+        return v is not None and msg.get_srcSystem() == v.system_id and \
+            msg.get_srcComponent() == v.component_id
+
+    def connect(self) -> VehicleInfo:
+        """Wait for the autopilot's HEARTBEAT, ask for AUTOPILOT_VERSION, choose the
+        encoding. LinkError if no autopilot is heard within ``connect_timeout_s``."""
+        self._open()
+        c = self.config
+        start = self._clock()
+        hb = None
+        while hb is None:
+            now = self._clock()
+            if now - start > c.connect_timeout_s:
+                raise LinkError(f"{c.device}: no autopilot heartbeat within "
+                                f"{c.connect_timeout_s:g} s")
+            self._heartbeat(now)
+            msg = self._recv(min(_POLL_MAX_S * 4, start + c.connect_timeout_s - now))
+            if msg is None or msg.get_type() != "HEARTBEAT":
+                continue
+            if msg.autopilot == _MAV_AUTOPILOT_INVALID or msg.type == _MAV_TYPE_GCS:
+                continue  # a ground station or a companion computer, not an autopilot
+            if c.target_system is not None and msg.get_srcSystem() != c.target_system:
+                continue
+            if c.target_component is not None and msg.get_srcComponent() != c.target_component:
+                continue
+            hb = msg
+        sysid, compid = hb.get_srcSystem(), hb.get_srcComponent()
+        self._last_rx_s = self._clock()
+        caps, sw = self._autopilot_version(sysid, compid)
+        self.vehicle = VehicleInfo(
+            system_id=sysid, component_id=compid, autopilot=int(hb.autopilot),
+            vehicle_type=int(hb.type), armed=bool(hb.base_mode & _MAV_MODE_FLAG_SAFETY_ARMED),
+            capabilities=caps, flight_sw_version=sw,
+            encoding=choose_encoding(int(hb.autopilot), caps),
+        )
+        return self.vehicle
+
+    def _autopilot_version(self, sysid: int, compid: int) -> tuple[int | None, int | None]:
+        """(capabilities, flight_sw_version) or (None, None) when it never answers: a few
+        tries only, as the heartbeat alone still tells PX4 from ArduPilot."""
+        p = self.config.policy
+        for attempt in range(min(p.retries + 1, 3)):
+            if attempt % 2 == 0:
+                self._conn.mav.command_long_send(sysid, compid, _MAV_CMD_REQUEST_MESSAGE, 0,
+                                                 _MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0)
+            else:
+                self._conn.mav.command_long_send(
+                    sysid, compid, _MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, 0, 1, 0, 0, 0, 0, 0, 0)
+            deadline = self._clock() + p.timeout_s
+            while (now := self._clock()) < deadline:
+                self._heartbeat(now)
+                msg = self._recv(deadline - now)
+                if msg is None:
+                    continue
+                if msg.get_srcSystem() == sysid:
+                    self._last_rx_s = self._clock()
+                if msg.get_type() == "AUTOPILOT_VERSION" and msg.get_srcSystem() == sysid \
+                        and msg.get_srcComponent() == compid:
+                    return int(msg.capabilities), int(msg.flight_sw_version)
+        return None, None
+
+    def _send(self, req: Request) -> None:
+        v = self.vehicle
+        assert v is not None
+        mav = self._conn.mav
+        if isinstance(req, RequestList):
+            mav.param_request_list_send(v.system_id, v.component_id)
+        elif isinstance(req, RequestRead):
+            mav.param_request_read_send(v.system_id, v.component_id, req.name.encode("ascii"),
+                                        req.index)
+        elif isinstance(req, SetParam):
+            mav.param_set_send(v.system_id, v.component_id, req.name.encode("ascii"),
+                               req.wire_value, int(req.type))
+
+    def _run(self, machine: FetchAll | ReadNames | SetMany, progress: Progress | None) -> None:
+        if self.vehicle is None:
+            self.connect()
+        c = self.config
+        now = self._clock()
+        self._last_rx_s = max(self._last_rx_s, now)
+        machine.start(now)
+        shown: tuple[int, int | None] | None = None
+        while not machine.done:
+            for req in machine.poll(now):
+                self._send(req)
+            if machine.done:
+                break
+            deadline = machine.next_deadline()
+            wait = _POLL_MAX_S if deadline is None else min(_POLL_MAX_S, deadline - now)
+            msg = self._recv(wait)
+            now = self._clock()
+            self._heartbeat(now)
+            if msg is not None and self._from_vehicle(msg):
+                self._last_rx_s = now
+                kind = msg.get_type()
+                if kind == "PARAM_VALUE":
+                    machine.receive(ParamValueMsg.from_mavlink(msg), now)
+                elif kind == "PARAM_ERROR" and msg.target_system in (0, c.source_system):
+                    machine.receive_error(ParamErrorMsg.from_mavlink(msg), now)
+            if now - self._last_rx_s > c.link_timeout_s:
+                raise LinkLost(f"{c.device}: nothing from system {self.vehicle_ids} for "
+                               f"{c.link_timeout_s:g} s")
+            if progress is not None and machine.progress() != shown:
+                shown = machine.progress()
+                progress(*shown)
+        if progress is not None and machine.progress() != shown:
+            progress(*machine.progress())
+
+    @property
+    def vehicle_ids(self) -> str:
+        """``sysid/compid`` of the vehicle, for messages."""
+        v = self.vehicle
+        return f"{v.system_id}/{v.component_id}" if v else "?"
+
+    @property
+    def encoding(self) -> ParamEncoding:
+        """The encoding of the connected vehicle (connects if needed)."""
+        return (self.vehicle or self.connect()).encoding
+
+    # -- transfers -----------------------------------------------------------------------
+
+    def read_all(self, progress: Progress | None = None) -> dict[str, ParamValue]:
+        """Every parameter of the vehicle, by name. TransferError if some never arrive
+        after every retry or the list is never answered; LinkLost if the link dies."""
+        m = FetchAll(self.encoding, self.config.policy)
+        self._run(m, progress)
+        if m.error is not None:
+            raise m.error
+        return dict(sorted(m.values.items(), key=lambda kv: kv[1].index))
+
+    def read(self, names: Sequence[str],
+             progress: Progress | None = None) -> tuple[dict[str, ParamValue], list[str]]:
+        """(values found by name, names the vehicle never answered for)."""
+        m = ReadNames(names, self.encoding, self.config.policy)
+        self._run(m, progress)
+        return m.values, m.missing
+
+    def read_one(self, name: str) -> ParamValue | None:
+        """One parameter by name, or None if the vehicle does not answer for it."""
+        found, _ = self.read([name])
+        return found.get(name)
+
+    def set_many(self, requests: Sequence[SetRequest],
+                 progress: Progress | None = None) -> list[SetResult]:
+        """Set each value and wait for its echo; one SetResult per request, in order.
+        ParamEncodingError (before anything is sent) for a value the encoding cannot
+        carry; LinkLost if the link dies part way."""
+        m = SetMany(requests, self.encoding, self.config.policy)
+        try:
+            self._run(m, progress)
+        except LinkLost as e:
+            raise LinkLost(str(e), m.results) from e
+        return m.results
+
+
+__all__ = [
+    "GCS_COMPONENT_ID",
+    "GCS_SYSTEM_ID",
+    "LinkConfig",
+    "LinkError",
+    "LinkLost",
+    "ParamClient",
+    "Progress",
+    "TransferError",
+    "VehicleInfo",
+    "open_device",
+]

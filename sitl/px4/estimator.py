@@ -1,0 +1,282 @@
+"""An EKF2-like state estimate: the truth plus seeded, slowly wandering errors.
+
+Not a filter: the estimate is the true state plus error processes shaped like EKF2's
+behaviour, which is what a flight controller's client sees.
+
+- Attitude is valid after ``attitude_ready_s``, the local position after
+  ``position_ready_s`` (about 3 s, as a real PX4 SITL), and only while an aiding source
+  is there: GPS (EKF2_GPS_CTRL bit 0 and SYS_HAS_GPS) or fused external vision for the
+  horizontal position; baro, GPS or vision for height.
+- Without vision the local frame's origin is where the vehicle booted and the error
+  wanders (Gauss-Markov); the height starts with a boot transient of a few decimetres.
+- External vision (VISION_POSITION_ESTIMATE, ODOMETRY with estimator type VISION, VIO,
+  NAIVE or UNKNOWN) is fused per EKF2_EV_CTRL: bit 0 horizontal position, bit 1 vertical
+  position, bit 2 velocity, bit 3 yaw. When fusion of a quantity starts the estimate is
+  reset onto the vision value; then it follows vision with a time constant of
+  EKF2_EVP_NOISE (or EVV/EVA) seconds per unit of noise. So with vision fused the local
+  position is the vision frame. Height follows vision fully when EKF2_HGT_REF is 3
+  (vision); otherwise vision only pulls it slowly (EKF2's height bias estimate).
+  Fusion stops ``ev_timeout_s`` after the last sample. EKF2_EV_DELAY is stored but not
+  modelled (samples are fused on arrival).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from sitl.px4.fmath import Quat, Vec3, q_mul, q_normalize, q_rotate, q_yaw
+from sitl.px4.params import ParamTable
+from sitl.px4.sensors import ImuSample
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """Timing (s) and error sizes (1-sigma: m, m/s, rad) of the estimate."""
+
+    attitude_ready_s: float = 1.0
+    position_ready_s: float = 3.0
+    xy_sigma_m: float = 0.05
+    xy_tau_s: float = 30.0
+    xy_walk_unaided_m_sqrt_s: float = 0.1
+    z_sigma_m: float = 0.05
+    z_tau_s: float = 20.0
+    z_boot_sigma_m: float = 0.4
+    z_boot_tau_s: float = 1.2
+    v_noise_m_s: float = 0.01
+    tilt_sigma_rad: float = 0.003
+    yaw_sigma_rad: float = 0.01
+    att_tau_s: float = 60.0
+    gyro_bias_tau_s: float = 10.0
+    ev_timeout_s: float = 1.0
+    ev_height_bias_tau_s: float = 5.0
+
+
+@dataclass(frozen=True)
+class VisionSample:
+    """External vision as received. Any part may be None (not given or not finite)."""
+
+    t_s: float
+    p_ned: Vec3 | None
+    q_ned_frd: Quat | None
+    v_ned: Vec3 | None
+
+
+def _gm_step(x: float, a: float, sigma: float, n: float) -> float:
+    return a * x + sigma * math.sqrt(max(0.0, 1.0 - a * a)) * n
+
+
+class Estimator:
+    """``update(t, dt, truth..., imu)`` then read ``p_ned``, ``v_ned``, ``q_ned_frd``, ``w_frd``."""
+
+    def __init__(
+        self,
+        rng: np.random.Generator,
+        config: EstimatorConfig | None = None,
+        origin_ned: Vec3 = (0.0, 0.0, 0.0),
+    ) -> None:
+        self.config = c = config or EstimatorConfig()
+        self._rng = rng
+        e = rng.standard_normal(8)
+        # Local frame origin at the boot position: the error starts at -origin.
+        self._origin = [-origin_ned[0], -origin_ned[1], -origin_ned[2]]
+        self._e_p = [c.xy_sigma_m * float(e[0]), c.xy_sigma_m * float(e[1]), 0.0]
+        self._e_z_boot = c.z_boot_sigma_m * float(e[2])
+        self._e_v = [0.0, 0.0, 0.0]
+        self._e_att = [c.tilt_sigma_rad * float(e[3]), c.tilt_sigma_rad * float(e[4]),
+                       c.yaw_sigma_rad * float(e[5])]
+        self._gyro_bias_est: Vec3 = (0.0, 0.0, 0.0)
+        self._t = 0.0
+        self._ev_ctrl = 0
+        self._hgt_ref = 1
+        self._evp_noise = 0.1
+        self._evv_noise = 0.1
+        self._eva_noise = 0.1
+        self._gps = True
+        self._baro = True
+        self._pending: VisionSample | None = None
+        self._ev_last: list[float | None] = [None, None, None, None]  # xy, z, vel, yaw
+        self.reset_counter = 0
+        self.ev_samples = 0
+        self._dt_cached = -1.0
+        self._a = (1.0, 1.0, 1.0, 1.0)
+        self._ev_touched = False
+        self.p_ned: Vec3 = (0.0, 0.0, 0.0)
+        self.v_ned: Vec3 = (0.0, 0.0, 0.0)
+        self.q_ned_frd: Quat = (1.0, 0.0, 0.0, 0.0)
+        self.w_frd: Vec3 = (0.0, 0.0, 0.0)
+        self.attitude_valid = False
+        self.xy_valid = False
+        self.z_valid = False
+        self.v_xy_valid = False
+        self.v_z_valid = False
+
+    def configure(self, params: ParamTable) -> None:
+        """Read the EKF2_* / SYS_HAS_* parameters that shape the estimate."""
+        self._ev_ctrl = params.get_int("EKF2_EV_CTRL")
+        self._hgt_ref = params.get_int("EKF2_HGT_REF")
+        self._evp_noise = params.get("EKF2_EVP_NOISE")
+        self._evv_noise = params.get("EKF2_EVV_NOISE")
+        self._eva_noise = params.get("EKF2_EVA_NOISE")
+        self._gps = bool(params.get_int("EKF2_GPS_CTRL") & 1) and params.get_int("SYS_HAS_GPS") > 0
+        self._baro = params.get_int("EKF2_BARO_CTRL") > 0 and params.get_int("SYS_HAS_BARO") > 0
+
+    def on_vision(self, sample: VisionSample) -> None:
+        """Queue an external-vision sample for fusion at the next update."""
+        self._pending = sample
+        self.ev_samples += 1
+
+    @property
+    def ev_fusing(self) -> tuple[bool, bool, bool, bool]:
+        """Whether vision is being fused for (horizontal pos, vertical pos, velocity, yaw)."""
+        t = self._t
+        to = self.config.ev_timeout_s
+        return tuple(  # type: ignore[return-value]
+            last is not None and t - last <= to for last in self._ev_last
+        )
+
+    def update(
+        self,
+        t_s: float,
+        dt_s: float,
+        p_true_ned: Vec3,
+        v_true_ned: Vec3,
+        q_true_ned_frd: Quat,
+        imu: ImuSample,
+        gyro_bias_true_frd: Vec3,
+    ) -> None:
+        """Advance the estimate to ``t_s`` given the truth and the newest IMU sample."""
+        c = self.config
+        self._t = t_s
+        n = self._rng.standard_normal(9).tolist()
+        if dt_s != self._dt_cached:
+            # Decay factors depend on dt only; the control period rarely changes.
+            self._dt_cached = dt_s
+            self._a = (math.exp(-dt_s / c.xy_tau_s), math.exp(-dt_s / c.z_tau_s),
+                       math.exp(-dt_s / c.att_tau_s), math.exp(-dt_s / c.z_boot_tau_s))
+        a_xy, a_z, a_att, a_boot = self._a
+        fusing = self.ev_fusing
+        e_p = self._e_p
+        if not fusing[0]:
+            if self._gps:
+                e_p[0] = _gm_step(e_p[0], a_xy, c.xy_sigma_m, n[0])
+                e_p[1] = _gm_step(e_p[1], a_xy, c.xy_sigma_m, n[1])
+            else:
+                walk = c.xy_walk_unaided_m_sqrt_s * math.sqrt(dt_s)
+                e_p[0] += walk * n[0]
+                e_p[1] += walk * n[1]
+        if not (fusing[1] and self._hgt_ref == 3):
+            e_p[2] = _gm_step(e_p[2], a_z, c.z_sigma_m, n[2])
+        self._e_z_boot *= a_boot
+        att = self._e_att
+        att[0] = _gm_step(att[0], a_att, c.tilt_sigma_rad, n[3])
+        att[1] = _gm_step(att[1], a_att, c.tilt_sigma_rad, n[4])
+        if not fusing[3]:
+            att[2] = _gm_step(att[2], a_att, c.yaw_sigma_rad, n[5])
+        if not fusing[2]:
+            self._e_v = [0.0, 0.0, 0.0]
+
+        if self._pending is not None:
+            self._fuse(self._pending, p_true_ned, v_true_ned, q_true_ned_frd)
+            self._pending = None
+            self._ev_touched = True
+
+        o = self._origin
+        self.p_ned = (
+            p_true_ned[0] + o[0] + self._e_p[0],
+            p_true_ned[1] + o[1] + self._e_p[1],
+            p_true_ned[2] + o[2] + self._e_p[2] + self._e_z_boot,
+        )
+        vn = c.v_noise_m_s
+        self.v_ned = (
+            v_true_ned[0] + self._e_v[0] + vn * n[6],
+            v_true_ned[1] + self._e_v[1] + vn * n[7],
+            v_true_ned[2] + self._e_v[2] + vn * n[8],
+        )
+        # Tilt errors are milliradians: a first-order rotation is exact enough.
+        q_err = (1.0, 0.5 * att[0], 0.5 * att[1], 0.0)
+        h = 0.5 * att[2]
+        q_yaw_err = (math.cos(h), 0.0, 0.0, math.sin(h))
+        self.q_ned_frd = q_normalize(q_mul(q_yaw_err, q_mul(q_true_ned_frd, q_err)))
+        k = 1.0 - math.exp(-t_s / c.gyro_bias_tau_s)
+        gb = gyro_bias_true_frd
+        self._gyro_bias_est = (gb[0] * k, gb[1] * k, gb[2] * k)
+        g = imu.gyro_frd
+        self.w_frd = (g[0] - self._gyro_bias_est[0], g[1] - self._gyro_bias_est[1],
+                      g[2] - self._gyro_bias_est[2])
+
+        self.attitude_valid = t_s >= c.attitude_ready_s
+        ready = t_s >= c.position_ready_s
+        if self._ev_touched:
+            fusing = self.ev_fusing
+            self._ev_touched = False
+        self.xy_valid = ready and (self._gps or fusing[0])
+        self.z_valid = ready and (self._baro or self._gps or fusing[1])
+        self.v_xy_valid = self.xy_valid or (ready and fusing[2])
+        self.v_z_valid = self.z_valid
+
+    def _fuse(self, s: VisionSample, p_true: Vec3, v_true: Vec3, q_true: Quat) -> None:
+        ctrl = self._ev_ctrl
+        t = s.t_s
+        was = self.ev_fusing
+        if s.p_ned is not None and ctrl & 0b11:
+            o = self._origin
+            target = [s.p_ned[i] - p_true[i] - o[i] for i in range(3)]
+            if ctrl & 0b01:
+                if not was[0]:
+                    # The local frame becomes the vision frame.
+                    self._e_p[0] = target[0] + o[0]
+                    self._e_p[1] = target[1] + o[1]
+                    o[0] = o[1] = 0.0
+                    self.reset_counter += 1
+                else:
+                    k = self._gain(t, 0, self._evp_noise)
+                    self._e_p[0] += k * (target[0] - self._e_p[0])
+                    self._e_p[1] += k * (target[1] - self._e_p[1])
+                self._ev_last[0] = t
+            if ctrl & 0b10:
+                ez = self._e_p[2] + self._e_z_boot
+                if self._hgt_ref == 3 and not was[1]:
+                    self._e_p[2] = target[2] + o[2]
+                    o[2] = 0.0
+                    self._e_z_boot = 0.0
+                    self.reset_counter += 1
+                else:
+                    tau = (
+                        max(self._evp_noise, 0.01)
+                        if self._hgt_ref == 3
+                        else self.config.ev_height_bias_tau_s
+                    )
+                    k = self._gain_tau(t, 1, tau)
+                    self._e_p[2] += k * (target[2] - ez)
+                self._ev_last[1] = t
+        if s.v_ned is not None and ctrl & 0b100:
+            target_v = [s.v_ned[i] - v_true[i] for i in range(3)]
+            k = self._gain(t, 2, self._evv_noise) if was[2] else 1.0
+            for i in range(3):
+                self._e_v[i] += k * (target_v[i] - self._e_v[i])
+            self._ev_last[2] = t
+        if s.q_ned_frd is not None and ctrl & 0b1000:
+            dyaw = math.remainder(q_yaw(s.q_ned_frd) - q_yaw(q_true), 2 * math.pi)
+            if not was[3]:
+                self._e_att[2] = dyaw
+                self.reset_counter += 1
+            else:
+                k = self._gain(t, 3, self._eva_noise)
+                self._e_att[2] += k * math.remainder(dyaw - self._e_att[2], 2 * math.pi)
+            self._ev_last[3] = t
+
+    def _gain(self, t: float, idx: int, noise: float) -> float:
+        return self._gain_tau(t, idx, max(noise, 0.01))
+
+    def _gain_tau(self, t: float, idx: int, tau_s: float) -> float:
+        last = self._ev_last[idx]
+        dt = 0.02 if last is None else max(t - last, 1e-4)
+        return 1.0 - math.exp(-dt / tau_s)
+
+    def body_velocity(self) -> Vec3:
+        """Estimated velocity in FRD (m/s)."""
+        q = self.q_ned_frd
+        return q_rotate((q[0], -q[1], -q[2], -q[3]), self.v_ned)

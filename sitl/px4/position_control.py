@@ -1,0 +1,159 @@
+"""A small PX4-like multicopter position controller (for the FCU's own modes).
+
+Position P -> velocity PID -> acceleration -> thrust vector through the hover thrust
+(PX4's model: hover thrust gives 1 g), tilt and thrust limits, vertical anti-windup,
+then an attitude + collective thrust setpoint for the attitude controller. Used in
+POSCTL/LOITER (hold), TAKEOFF, LAND and RTL; offboard attitude setpoints bypass it.
+PX4's hover-thrust estimator is not modelled: the controller believes MPC_THR_HOVER and
+its vertical integrator makes up the difference.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from sitl.px4.fmath import Quat, Vec3, clamp, q_between, q_from_euler, q_mul
+from sitl.px4.params import ParamTable
+
+_G = 9.80665
+
+
+@dataclass(frozen=True)
+class PositionGains:
+    """Gains and limits. *_p: 1/s; vel_*: (m/s^2)/(m/s), 1/s^2, s; velocities m/s; tilt rad."""
+
+    xy_p: float = 0.95
+    z_p: float = 1.0
+    xy_vel_p: float = 1.8
+    xy_vel_i: float = 0.4
+    xy_vel_d: float = 0.2
+    z_vel_p: float = 4.0
+    z_vel_i: float = 2.0
+    z_vel_d: float = 0.0
+    xy_vel_max: float = 5.0
+    z_vel_max_up: float = 3.0
+    z_vel_max_dn: float = 1.5
+    tilt_max_rad: float = math.radians(45.0)
+    thr_min: float = 0.12
+    thr_max: float = 1.0
+    hover_thrust: float = 0.5
+
+    @classmethod
+    def from_params(cls, p: ParamTable) -> PositionGains:
+        """Limits from MPC_* parameters (cruise speed for xy, as PX4's auto modes use)."""
+        return cls(
+            xy_vel_max=min(p.get("MPC_XY_CRUISE"), p.get("MPC_XY_VEL_MAX")),
+            z_vel_max_up=p.get("MPC_Z_VEL_MAX_UP"),
+            z_vel_max_dn=p.get("MPC_Z_VEL_MAX_DN"),
+            tilt_max_rad=math.radians(p.get("MPC_TILTMAX_AIR")),
+            thr_min=p.get("MPC_THR_MIN"),
+            thr_max=p.get("MPC_THR_MAX"),
+            hover_thrust=p.get("MPC_THR_HOVER"),
+        )
+
+
+@dataclass(frozen=True)
+class PositionSetpoint:
+    """What to track. NaN in p_ned on an axis means: follow v_ned there instead.
+
+    p_ned (m), v_ned (m/s, feed-forward, or the demand where p is NaN), yaw_rad.
+    """
+
+    p_ned: Vec3
+    v_ned: Vec3 = (0.0, 0.0, 0.0)
+    yaw_rad: float = 0.0
+
+
+class PositionControl:
+    """``update(p, v, setpoint, dt) -> (q_sp_ned_frd, thrust_norm)``."""
+
+    def __init__(self, gains: PositionGains | None = None) -> None:
+        self.gains = gains or PositionGains()
+        self._vel_int = [0.0, 0.0, 0.0]
+        self._v_prev: Vec3 | None = None
+        self._v_dot = [0.0, 0.0, 0.0]
+
+    def set_gains(self, gains: PositionGains) -> None:
+        """Take new gains and limits."""
+        self.gains = gains
+
+    def reset(self) -> None:
+        """Forget integrator and derivative state (on mode entry, when landed)."""
+        self._vel_int = [0.0, 0.0, 0.0]
+        self._v_prev = None
+        self._v_dot = [0.0, 0.0, 0.0]
+
+    def update(
+        self, p_ned: Vec3, v_ned: Vec3, sp: PositionSetpoint, dt_s: float
+    ) -> tuple[Quat, float]:
+        """Attitude setpoint (q_ned_frd) and collective thrust in [0, 1]."""
+        g = self.gains
+        vel_sp = [0.0, 0.0, 0.0]
+        for i in range(3):
+            ps = sp.p_ned[i]
+            ff = sp.v_ned[i]
+            if ps == ps:
+                k = g.xy_p if i < 2 else g.z_p
+                vel_sp[i] = k * (ps - p_ned[i]) + ff
+            else:
+                vel_sp[i] = ff
+        vxy = math.hypot(vel_sp[0], vel_sp[1])
+        if vxy > g.xy_vel_max:
+            s = g.xy_vel_max / vxy
+            vel_sp[0] *= s
+            vel_sp[1] *= s
+        vel_sp[2] = clamp(vel_sp[2], -g.z_vel_max_up, g.z_vel_max_dn)
+
+        if self._v_prev is None or dt_s <= 0.0:
+            self._v_prev = v_ned
+        for i in range(3):
+            raw = (v_ned[i] - self._v_prev[i]) / dt_s if dt_s > 0.0 else 0.0
+            self._v_dot[i] += 0.2 * (raw - self._v_dot[i])
+        self._v_prev = v_ned
+
+        err = [vel_sp[i] - v_ned[i] for i in range(3)]
+        acc = [
+            g.xy_vel_p * err[0] + self._vel_int[0] - g.xy_vel_d * self._v_dot[0],
+            g.xy_vel_p * err[1] + self._vel_int[1] - g.xy_vel_d * self._v_dot[1],
+            g.z_vel_p * err[2] + self._vel_int[2] - g.z_vel_d * self._v_dot[2],
+        ]
+
+        # Thrust direction from the horizontal demand, with standard gravity on z.
+        bz = (-acc[0], -acc[1], _G)
+        n = math.sqrt(bz[0] ** 2 + bz[1] ** 2 + bz[2] ** 2)
+        bz = (bz[0] / n, bz[1] / n, bz[2] / n)
+        tilt = math.acos(clamp(bz[2], -1.0, 1.0))
+        if tilt > g.tilt_max_rad:
+            h = math.hypot(bz[0], bz[1])
+            s = math.sin(g.tilt_max_rad) / h
+            bz = (bz[0] * s, bz[1] * s, math.cos(g.tilt_max_rad))
+        hover = g.hover_thrust
+        collective = acc[2] * (hover / _G) - hover  # NED z of the thrust, negative = up
+        collective /= max(bz[2], 1e-3)
+        collective = min(collective, -g.thr_min)
+        thr = (bz[0] * collective, bz[1] * collective, bz[2] * collective)
+        # Anti-windup on z: stop integrating into a saturated thrust.
+        if (thr[2] >= -g.thr_min and err[2] >= 0.0) or (thr[2] <= -g.thr_max and err[2] <= 0.0):
+            err[2] = 0.0
+        thr_mag = min(math.sqrt(thr[0] ** 2 + thr[1] ** 2 + thr[2] ** 2), g.thr_max)
+        if dt_s > 0.0:
+            self._vel_int[0] = clamp(self._vel_int[0] + g.xy_vel_i * err[0] * dt_s, -_G, _G)
+            self._vel_int[1] = clamp(self._vel_int[1] + g.xy_vel_i * err[1] * dt_s, -_G, _G)
+            self._vel_int[2] = clamp(self._vel_int[2] + g.z_vel_i * err[2] * dt_s, -_G, _G)
+
+        q_sp = thrust_to_attitude(thr, sp.yaw_rad)
+        return q_sp, thr_mag
+
+
+def thrust_to_attitude(body_up_ned: Vec3, yaw_rad: float) -> Quat:
+    """Attitude whose -z body axis points along ``body_up_ned`` with heading ``yaw_rad``."""
+    q_yaw = q_from_euler(0.0, 0.0, yaw_rad)
+    n = math.sqrt(body_up_ned[0] ** 2 + body_up_ned[1] ** 2 + body_up_ned[2] ** 2)
+    if n < 1e-9:
+        return q_yaw
+    # Body z (down) in NED is the opposite of the thrust direction.
+    bz = (-body_up_ned[0] / n, -body_up_ned[1] / n, -body_up_ned[2] / n)
+    # Tilt from the yawed level attitude: rotate its z axis (0, 0, 1) onto bz.
+    q_tilt = q_between((0.0, 0.0, 1.0), bz)
+    return q_mul(q_tilt, q_yaw)

@@ -1,0 +1,87 @@
+"""The flight controller's own sensors: IMU (accelerometer, gyroscope), magnetometer, barometer.
+
+Each reading is the truth plus a constant bias plus seeded white noise. The accelerometer
+reads specific force in FRD (about (0, 0, -g) at rest).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from sitl.px4.fmath import Quat, Vec3, q_rotate_inv
+
+EARTH_FIELD_NED_GAUSS: Vec3 = (0.21, 0.015, 0.43)
+"""Earth's magnetic field near PX4's default SITL home (Zurich), Gauss, NED."""
+
+
+@dataclass(frozen=True)
+class SensorNoise:
+    """Errors of the flight controller's sensors: white noise per sample (1-sigma) and
+    constant biases per FRD axis. accel m/s^2, gyro rad/s, mag Gauss, baro hPa."""
+
+    accel_noise_m_s2: float = 0.35
+    gyro_noise_rad_s: float = math.radians(0.3)
+    accel_bias_frd_m_s2: Vec3 = (0.06, -0.04, -0.07)
+    gyro_bias_frd_rad_s: Vec3 = (math.radians(0.05), math.radians(-0.03), math.radians(0.02))
+    mag_noise_gauss: float = 0.002
+    baro_noise_hpa: float = 0.01
+
+
+@dataclass(frozen=True)
+class ImuSample:
+    """One IMU reading at t_s: accel_frd (m/s^2, specific force), gyro_frd (rad/s)."""
+
+    t_s: float
+    accel_frd: Vec3
+    gyro_frd: Vec3
+
+
+class Sensors:
+    """Sensor models with seeded biases and noise."""
+
+    def __init__(self, rng: np.random.Generator, noise: SensorNoise | None = None) -> None:
+        self.noise = noise or SensorNoise()
+        self._rng = rng
+        self.accel_bias_frd: Vec3 = self.noise.accel_bias_frd_m_s2
+        self.gyro_bias_frd: Vec3 = self.noise.gyro_bias_frd_rad_s
+        self.last_imu = ImuSample(0.0, (0.0, 0.0, -9.80665), (0.0, 0.0, 0.0))
+
+    def sample_imu(self, t_s: float, specific_force_frd: Vec3, w_frd: Vec3) -> ImuSample:
+        """A new IMU reading of the true specific force (m/s^2) and body rates (rad/s)."""
+        n = self.noise
+        e = self._rng.standard_normal(6)
+        ab, gb = self.accel_bias_frd, self.gyro_bias_frd
+        s = ImuSample(
+            t_s,
+            (
+                specific_force_frd[0] + ab[0] + n.accel_noise_m_s2 * float(e[0]),
+                specific_force_frd[1] + ab[1] + n.accel_noise_m_s2 * float(e[1]),
+                specific_force_frd[2] + ab[2] + n.accel_noise_m_s2 * float(e[2]),
+            ),
+            (
+                w_frd[0] + gb[0] + n.gyro_noise_rad_s * float(e[3]),
+                w_frd[1] + gb[1] + n.gyro_noise_rad_s * float(e[4]),
+                w_frd[2] + gb[2] + n.gyro_noise_rad_s * float(e[5]),
+            ),
+        )
+        self.last_imu = s
+        return s
+
+    def mag_frd(self, q_ned_frd: Quat) -> Vec3:
+        """Magnetometer reading (Gauss, FRD) at attitude ``q_ned_frd``."""
+        m = q_rotate_inv(q_ned_frd, EARTH_FIELD_NED_GAUSS)
+        e = self._rng.standard_normal(3) * self.noise.mag_noise_gauss
+        return (m[0] + float(e[0]), m[1] + float(e[1]), m[2] + float(e[2]))
+
+    def baro_hpa(self, alt_amsl_m: float) -> float:
+        """Static pressure (hPa) at ``alt_amsl_m`` (standard atmosphere) plus noise."""
+        p = 1013.25 * (1.0 - 2.25577e-5 * alt_amsl_m) ** 5.25588
+        return p + self.noise.baro_noise_hpa * float(self._rng.standard_normal())
+
+
+def pressure_altitude_m(p_hpa: float) -> float:
+    """Standard-atmosphere altitude (m) of a static pressure (hPa)."""
+    return (1.0 - math.pow(p_hpa / 1013.25, 1.0 / 5.25588)) / 2.25577e-5

@@ -1,0 +1,594 @@
+"""The simulator runner: plant + PX4-like flight controller + mocap + gripper, on sockets.
+
+One loop, a 1 ms physics tick (the plant at 1 kHz), the flight controller's control
+step every 4 ms (250 Hz), MAVLink streams leaving on the tick they fall due. Per tick at
+sim time t, in this order: mocap samples released at t go out, the flight controller's
+messages due at t go out, (lock-step: wait for the client here), the control step runs
+if due, then the plant advances one millisecond.
+
+Sockets, like PX4 SITL: the onboard link is bound to 14580 and sends to 14540, the
+ground-station link is bound to 18570 and sends to 14550; each link answers whoever
+talked to it first (the peer is learnt from the first datagram holding a valid
+message). Mocap samples go out as ATT_POS_MOCAP and ODOMETRY (estimator type MOCAP,
+what a VICON bridge sends) from their own socket to 14560. A datagram that does not
+decode is dropped and counted.
+
+Time modes:
+- real time (``speed`` 1) or accelerated (``speed`` X): sim time follows the wall clock
+  times X; if the machine cannot keep up, sim time runs as fast as it can.
+- lock-step: the sim never runs more than one control step (``step_s``) of sim time
+  past the arrival of the last setpoint (SET_ATTITUDE_TARGET or
+  SET_POSITION_TARGET_LOCAL_NED, any target, any mode); before the first one it runs
+  one step and waits. Datagrams are only read while it waits, so what a client sends
+  between two setpoints takes effect at the same sim time in every run: same seed and
+  same client => same flight. The gripper's serial port is read at the same points.
+
+All time stamps sent (time_boot_ms, time_usec, TIMESYNC) are sim time.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+import os
+import selectors
+import socket
+import threading
+import time
+from dataclasses import dataclass, field, replace
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink.dialects.v20 import common as mav
+
+from sitl.gripper_device import GripperDevice, GripperModel
+from sitl.mocap_model import MocapModel, MocapSample
+from sitl.objects import GraspEvent, GraspWorld
+from sitl.payload import PayloadSchedule
+from sitl.plant import Plant
+from sitl.px4.face import FaceConfig, MavlinkFace
+from sitl.px4.fcu import FcuConfig, Px4Fcu
+from sitl.px4.modes import NavState
+from sitl.px4.params import SIH_QUADX_AIRFRAME, ParamTable
+from sitl.px4.sensors import SensorNoise
+from sitl.px4.streams import LinkMode, MsgId
+from sitl.scenario import Scenario
+
+log = logging.getLogger("sitl")
+
+PHYSICS_DT_S = 0.001
+CONTROL_EVERY_TICKS = 4
+SETPOINT_TYPES = frozenset({"SET_ATTITUDE_TARGET", "SET_POSITION_TARGET_LOCAL_NED"})
+LOCKSTEP_STALL_S = 1.0
+"""Lock-step: with no step token for this long (wall clock), run on at real time, so that
+a client that stopped (a cut link, a crashed daemon) meets the FCU's own failsafes."""
+
+
+def is_step_token(msg: mav.MAVLink_message) -> bool:
+    """Whether a message lets a lock-step simulation advance one step: a setpoint, or a
+    TIMESYNC request (tc1 == 0), which a client that commands nothing still sends."""
+    name = msg.get_type()
+    return name in SETPOINT_TYPES or (name == "TIMESYNC" and msg.tc1 == 0)
+
+Address = tuple[str, int]
+
+
+class SimError(RuntimeError):
+    """The simulator cannot start (a port in use, a bad address)."""
+
+
+def parse_hostport(text: str) -> Address:
+    """"HOST:PORT" -> (host, port); ValueError if malformed."""
+    host, sep, port = text.rpartition(":")
+    if not sep or not host:
+        raise ValueError(f"expected HOST:PORT, got {text!r}")
+    p = int(port)
+    if not 0 <= p <= 65535:
+        raise ValueError(f"port out of range in {text!r}")
+    return host, p
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """How to run. Ports 0 bind an ephemeral port (see ``Simulator.ports``).
+
+    speed: sim seconds per wall second (1 = real time) when not lock-step.
+    step_s: lock-step control step, s. duration_s: stop at this sim time (None: never).
+    seed: overrides the scenario's seed. gripper_link: symlink to create to the pty.
+    mocap_ids: (system, component) the mocap source sends as.
+    first_heartbeat_s: sim time of the first heartbeat (a real PX4 needs about 1.7 s).
+    """
+
+    bind_host: str = "127.0.0.1"
+    onboard_port: int = 14580
+    gcs_port: int = 18570
+    mocap_port: int = 0
+    onboard_target: Address = ("127.0.0.1", 14540)
+    gcs_target: Address | None = ("127.0.0.1", 14550)
+    mocap_target: Address | None = ("127.0.0.1", 14560)
+    lockstep: bool = False
+    speed: float = 1.0
+    step_s: float = 0.01
+    duration_s: float | None = None
+    seed: int | None = None
+    gripper: bool = True
+    gripper_link: str | None = None
+    mocap_ids: tuple[int, int] = (1, 197)
+    first_heartbeat_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not self.speed > 0.0 or not math.isfinite(self.speed):
+            raise ValueError(f"speed must be > 0, got {self.speed}")
+        if not self.step_s >= PHYSICS_DT_S:
+            raise ValueError(f"step_s must be >= {PHYSICS_DT_S}, got {self.step_s}")
+
+
+@dataclass
+class SimStats:
+    """Counters of one run."""
+
+    ticks: int = 0
+    datagrams_in: int = 0
+    datagrams_bad: int = 0
+    messages_in: int = 0
+    messages_out: int = 0
+    send_errors: int = 0
+    mocap_out: int = 0
+    setpoints: int = 0
+    bad_by_link: dict[str, int] = field(default_factory=dict)
+
+
+class _Link:
+    """One UDP MAVLink endpoint: socket, encoder, per-datagram decoder, peer."""
+
+    def __init__(self, name: str, sock: socket.socket, target: Address | None,
+                 ids: tuple[int, int]) -> None:
+        self.name = name
+        self.sock = sock
+        self.peer: Address | None = target
+        self.learnt = False
+        self.enc = mav.MAVLink(None, srcSystem=ids[0], srcComponent=ids[1])
+        self.dec = mav.MAVLink(None)
+        self.dec.robust_parsing = True
+
+    def decode(self, data: bytes) -> tuple[list[mav.MAVLink_message], bool]:
+        """Messages in one datagram and whether the datagram was clean."""
+        d = self.dec
+        # A datagram stands alone: never let a broken one leave state for the next.
+        d.buf = bytearray()
+        d.buf_index = 0
+        d.expected_length = mav.HEADER_LEN_V1 + 2
+        try:
+            msgs = d.parse_buffer(data) or []
+        except Exception:  # pymavlink raises assorted errors on garbage
+            return [], False
+        good = [m for m in msgs if not isinstance(m, mav.MAVLink_bad_data)]
+        clean = bool(good) and len(good) == len(msgs) and d.buf_len() == 0
+        return [m for m in good if not isinstance(m, mav.MAVLink_unknown)], clean
+
+    def encode(self, msg: mav.MAVLink_message) -> bytes:
+        b = msg.pack(self.enc)
+        self.enc.seq = (self.enc.seq + 1) % 256
+        return bytes(b)
+
+
+def sensor_noise_of(scenario: Scenario) -> SensorNoise:
+    """The flight controller's sensor errors from the scenario's IMU noise section."""
+    imu = scenario.noise.imu
+    return SensorNoise(
+        accel_noise_m_s2=imu.accel_noise_std_m_s2,
+        gyro_noise_rad_s=imu.gyro_noise_std_rad_s,
+        accel_bias_frd_m_s2=tuple(imu.accel_bias_m_s2),  # type: ignore[arg-type]
+        gyro_bias_frd_rad_s=tuple(imu.gyro_bias_rad_s),  # type: ignore[arg-type]
+    )
+
+
+class Simulator:
+    """The whole SITL. ``run()`` blocks; ``start()``/``stop()`` run it in a thread.
+
+    Sockets are bound on construction, so ``ports`` is known before running.
+    """
+
+    def __init__(self, scenario: Scenario, config: SimConfig | None = None) -> None:
+        self.config = cfg = config or SimConfig()
+        if cfg.seed is not None:
+            scenario = replace(scenario, seed=int(cfg.seed))
+        self.scenario = sc = scenario
+        p0 = tuple(float(x) for x in sc.start_p_ned)
+        self.plant = Plant(sc.vehicle, sc.env, sc.rng("plant"), p0, sc.start_yaw_rad)
+        self.params = ParamTable(overrides={**SIH_QUADX_AIRFRAME, **dict(sc.fcu)})
+        self.fcu = Px4Fcu(
+            self.params, sc.rng("fcu"), FcuConfig(sensor_noise=sensor_noise_of(sc)),
+            start_p_ned=p0, start_yaw_rad=sc.start_yaw_rad,  # type: ignore[arg-type]
+        )
+        self.face = MavlinkFace(
+            self.fcu,
+            FaceConfig(links=(LinkMode.ONBOARD, LinkMode.NORMAL),
+                       first_heartbeat_s=cfg.first_heartbeat_s),
+        )
+        self.mocap = MocapModel(sc.noise.mocap, sc.rng("mocap"))
+        self._mocap_rate = sc.noise.mocap.rate_hz
+        self._mocap_next_s = 0.0
+        self.payloads = PayloadSchedule(sc.payload_events)
+        self.grasp = GraspWorld(sc.objects, sc.gripper_geometry, self.plant.terrain,
+                                sc.rng("grasp"))
+        self._has_objects = bool(sc.objects)
+        self.gripper: GripperDevice | None = None
+        if cfg.gripper:
+            self.gripper = GripperDevice(GripperModel(sc.gripper, sc.rng("gripper")),
+                                         link_path=cfg.gripper_link)
+        self.stats = SimStats()
+        self._k = 0
+        self._motor = (0.0, 0.0, 0.0, 0.0)
+        self._truth = self.plant.state
+        self._horizon_s = cfg.step_s
+        self._stalled = False
+        self.grasp_events: list[GraspEvent] = []
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._error: BaseException | None = None
+        self._links: list[_Link] = []
+        self._mocap_sock: socket.socket | None = None
+        self._mocap_enc = mav.MAVLink(None, srcSystem=cfg.mocap_ids[0],
+                                      srcComponent=cfg.mocap_ids[1])
+        self._sel = selectors.DefaultSelector()
+        try:
+            self._open_sockets()
+        except BaseException:
+            self.close()
+            raise
+        self._last_nav: NavState | None = None
+        self._last_armed = False
+
+    # -- sockets ------------------------------------------------------------------------
+
+    def _bind(self, port: int) -> socket.socket:
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            s.bind((self.config.bind_host, port))
+        except OSError as e:
+            s.close()
+            raise SimError(f"cannot bind {self.config.bind_host}:{port}: {e}") from e
+        s.setblocking(False)
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        return s
+
+    def _open_sockets(self) -> None:
+        cfg = self.config
+        ids = (self.face.config.system_id, self.face.config.component_id)
+        self._links.append(_Link("onboard", self._bind(cfg.onboard_port), cfg.onboard_target,
+                                 ids))
+        self._links.append(_Link("gcs", self._bind(cfg.gcs_port), cfg.gcs_target, ids))
+        for i, link in enumerate(self._links):
+            self._sel.register(link.sock, selectors.EVENT_READ, i)
+        self._mocap_sock = self._bind(cfg.mocap_port)
+        self._sel.register(self._mocap_sock, selectors.EVENT_READ, -1)
+
+    @property
+    def ports(self) -> dict[str, int]:
+        """Bound local ports: onboard, gcs, mocap."""
+        out = {link.name: link.sock.getsockname()[1] for link in self._links}
+        if self._mocap_sock is not None:
+            out["mocap"] = self._mocap_sock.getsockname()[1]
+        return out
+
+    @property
+    def gripper_path(self) -> str | None:
+        """Where to open the gripper's serial port (the symlink if any, else the pty)."""
+        return self.gripper.path if self.gripper is not None else None
+
+    @property
+    def t_s(self) -> float:
+        """Sim time now, s."""
+        return self._k * PHYSICS_DT_S
+
+    def close(self) -> None:
+        """Close sockets and the pty (idempotent)."""
+        for link in self._links:
+            with contextlib.suppress(KeyError, ValueError):
+                self._sel.unregister(link.sock)
+            link.sock.close()
+        self._links = []
+        if self._mocap_sock is not None:
+            with contextlib.suppress(KeyError, ValueError):
+                self._sel.unregister(self._mocap_sock)
+            self._mocap_sock.close()
+            self._mocap_sock = None
+        if self.gripper is not None:
+            self.gripper.close()
+
+    # -- running ------------------------------------------------------------------------
+
+    def run(self) -> None:
+        """Run until ``stop()``, the duration, or an error; closes everything at the end."""
+        try:
+            if self.config.lockstep:
+                self._run_lockstep()
+            else:
+                self._run_realtime()
+        finally:
+            self.close()
+
+    def start(self) -> Simulator:
+        """Run in a daemon thread; returns self."""
+        def target() -> None:
+            try:
+                self.run()
+            except BaseException as e:  # surfaced by stop()/join()
+                self._error = e
+                log.exception("simulator stopped on an error")
+
+        self._thread = threading.Thread(target=target, name="sav-sitl", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self, timeout_s: float = 5.0) -> None:
+        """Ask the loop to end and wait for it; re-raises an error the loop died of."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout_s)
+        if self._error is not None:
+            err, self._error = self._error, None
+            raise err
+
+    def __enter__(self) -> Simulator:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    @property
+    def running(self) -> bool:
+        """Whether the thread started by ``start()`` is alive."""
+        return self._thread is not None and self._thread.is_alive()
+
+    def _done(self) -> bool:
+        d = self.config.duration_s
+        return self._stop.is_set() or (d is not None and self.t_s >= d - 1e-9)
+
+    def _run_realtime(self) -> None:
+        speed = self.config.speed
+        wall0 = time.monotonic()
+        while not self._done():
+            target = (time.monotonic() - wall0) * speed
+            behind = target - self.t_s
+            if behind > 0.25 * speed:
+                # Cannot keep up: let sim time slip rather than race to catch up.
+                wall0 += (behind - 0.05 * speed) / speed
+            n = 0
+            while self.t_s + PHYSICS_DT_S <= target + 1e-9 and not self._done():
+                self._tick()
+                n += 1
+                if n % CONTROL_EVERY_TICKS == 0:
+                    self._read_network(0.0)
+            wait = (self.t_s + PHYSICS_DT_S) / speed - (time.monotonic() - wall0)
+            self._read_network(max(0.0, wait))
+
+    def _run_lockstep(self) -> None:
+        step = self.config.step_s
+        while not self._done():
+            self._tick_pre()
+            if self.t_s >= self._horizon_s - 1e-9:
+                if self.gripper is not None:
+                    self.gripper.poll(self.t_s)
+                if not self._read_until_setpoint():
+                    break
+                self._horizon_s = self.t_s + step
+                if self.gripper is not None:
+                    self.gripper.poll(self.t_s)
+            self._tick_post()
+
+    # -- the tick -----------------------------------------------------------------------
+
+    def _tick(self) -> None:
+        self._tick_pre()
+        self._tick_post()
+
+    def _tick_pre(self) -> None:
+        """At sim time t: mocap samples released now, then the FCU's messages due now."""
+        t = self.t_s
+        control = self._k % CONTROL_EVERY_TICKS == 0
+        if control or t + 1e-9 >= self._mocap_next_s:
+            # The truth is only built when someone needs it (it costs a few us).
+            self._truth = self.plant.state
+        if t + 1e-9 >= self._mocap_next_s:
+            self.mocap.observe(t, self._truth)
+            self._mocap_next_s = (math.floor(t * self._mocap_rate + 1e-9) + 1) / self._mocap_rate
+        for sample in self.mocap.pop_due(t):
+            self._send_mocap(sample, t)
+        self._flush(streams=True)
+
+    def _tick_post(self) -> None:
+        """The control step (if due at t) and one millisecond of physics."""
+        t = self.t_s
+        plant = self.plant
+        fcu = self.fcu
+        if self._k % CONTROL_EVERY_TICKS == 0:
+            truth = self._truth
+            f = plant.specific_force_frd
+            bat = plant.battery
+            fcu.battery_v = bat.voltage_v
+            fcu.battery_a = bat.current_a
+            fcu.battery_remaining = bat.remaining
+            self._motor = fcu.control_step(
+                t, CONTROL_EVERY_TICKS * PHYSICS_DT_S,
+                (float(truth.p_ned[0]), float(truth.p_ned[1]), float(truth.p_ned[2])),
+                (float(truth.v_ned[0]), float(truth.v_ned[1]), float(truth.v_ned[2])),
+                (float(truth.q_ned_frd[0]), float(truth.q_ned_frd[1]),
+                 float(truth.q_ned_frd[2]), float(truth.q_ned_frd[3])),
+                (float(truth.w_frd[0]), float(truth.w_frd[1]), float(truth.w_frd[2])),
+                (float(f[0]), float(f[1]), float(f[2])),
+            )
+            self._log_changes()
+        plant.step(self._motor, PHYSICS_DT_S)
+        self._k += 1
+        t = self.t_s
+        self.payloads.apply(plant, t)
+        if self._has_objects:
+            pressure = self.gripper.model.pressure_kpa if self.gripper is not None else 0.0
+            for event in self.grasp.step(plant, pressure, t):
+                self.grasp_events.append(event)
+                log.info("t=%.3f object %s: %s%s", t, event.name, event.outcome.value,
+                         f" ({event.reason.value})" if event.reason is not None else "")
+        if self.gripper is not None and not self.config.lockstep:
+            self.gripper.poll(t)
+        self.stats.ticks += 1
+
+    def _log_changes(self) -> None:
+        if not log.isEnabledFor(logging.INFO):
+            return
+        c = self.fcu.commander
+        if c.nav_state is not self._last_nav or c.armed != self._last_armed:
+            log.info("t=%.3f mode %s %s%s", self.t_s, c.nav_state.value,
+                     "armed" if c.armed else "disarmed", " FAILSAFE" if c.failsafe else "")
+            self._last_nav = c.nav_state
+            self._last_armed = c.armed
+
+    def _flush(self, streams: bool) -> None:
+        """Send what the flight controller has to say now (replies; streams if asked)."""
+        out = self.face.poll(self.t_s, streams=streams)
+        links = self._links
+        for idx, msg in out:
+            if log.isEnabledFor(logging.INFO) and msg.get_type() == "STATUSTEXT" and idx == 0:
+                log.info("t=%.3f STATUSTEXT %s", self.t_s, msg.text)
+            link = links[idx]
+            if link.peer is None:
+                continue
+            try:
+                link.sock.sendto(link.encode(msg), link.peer)
+                self.stats.messages_out += 1
+            except OSError:
+                self.stats.send_errors += 1
+
+    def _beacon(self) -> None:
+        """Send a heartbeat of the current sim time on every link that has a peer."""
+        msg = self.face.build(MsgId.HEARTBEAT, self.t_s)
+        if msg is None:
+            return
+        for link in self._links:
+            if link.peer is not None:
+                with contextlib.suppress(OSError):
+                    link.sock.sendto(link.encode(msg), link.peer)
+
+    def _send_mocap(self, s: MocapSample, t_s: float) -> None:
+        target = self.config.mocap_target
+        if target is None or self._mocap_sock is None:
+            return
+        mp = self.mocap.params
+        nan = math.nan
+        q = [float(x) for x in s.q_ned_frd]
+        x, y, z = (float(v) for v in s.p_ned)
+        cov = [0.0] * 21
+        cov[0] = cov[6] = cov[11] = mp.pos_noise_std_m ** 2
+        cov[15] = cov[18] = cov[20] = mp.att_noise_std_rad ** 2
+        t_us = round(s.t_sample_s * 1e6)
+        msgs = (
+            mav.MAVLink_att_pos_mocap_message(t_us, q, x, y, z, cov),
+            mav.MAVLink_odometry_message(
+                t_us, mav.MAV_FRAME_LOCAL_NED, mav.MAV_FRAME_BODY_FRD, x, y, z, q,
+                nan, nan, nan, nan, nan, nan, cov, [nan] + [0.0] * 20, 0,
+                mav.MAV_ESTIMATOR_TYPE_MOCAP, 100,
+            ),
+        )
+        for m in msgs:
+            b = m.pack(self._mocap_enc)
+            self._mocap_enc.seq = (self._mocap_enc.seq + 1) % 256
+            try:
+                self._mocap_sock.sendto(bytes(b), target)
+                self.stats.mocap_out += 1
+            except OSError:
+                self.stats.send_errors += 1
+
+    # -- receiving ----------------------------------------------------------------------
+
+    def _read_network(self, timeout_s: float) -> bool:
+        """Wait up to ``timeout_s`` for datagrams and handle all that are there.
+        Returns whether a setpoint arrived."""
+        got = False
+        for key, _ in self._sel.select(timeout_s):
+            idx = key.data
+            while True:
+                r = self._recv_one(idx)
+                if r is None:
+                    break
+                got = got or r
+        return got
+
+    def _read_until_setpoint(self) -> bool:
+        """Lock-step wait: handle datagrams in arrival order until a step token (True) or
+        a stop request (False); what follows the token waits for the next stop. With no
+        token for LOCKSTEP_STALL_S of wall time, it advances anyway, one step per step
+        of wall time (the client went quiet: the FCU must still act on its own)."""
+        waited_from = time.monotonic()
+        stalled = self._stalled
+        beacon_s = waited_from  # the heartbeat of this time step went out already
+        while not self._stop.is_set():
+            now = time.monotonic()
+            if self.stats.setpoints == 0 and now - beacon_s >= 1.0:
+                # Waiting for a first client, which can only answer (a udpin peer) once
+                # it has heard us: repeat the heartbeat once a wall second, as PX4 does.
+                beacon_s = now
+                self._beacon()
+            if stalled and now - waited_from >= self.config.step_s:
+                return True
+            # Before the first token nothing is lost by waiting: a run starts the same
+            # way however late its client comes.
+            quiet = self.stats.setpoints > 0 and now - waited_from >= LOCKSTEP_STALL_S
+            if not stalled and quiet:
+                self._stalled = stalled = True
+                log.info("t=%.3f lock-step: no step token for %.1f s, running at real time",
+                         self.t_s, LOCKSTEP_STALL_S)
+                return True
+            for key, _ in self._sel.select(self.config.step_s if stalled else 0.1):
+                idx = key.data
+                while True:
+                    r = self._recv_one(idx)
+                    if r is None:
+                        break
+                    if r:
+                        self._stalled = False
+                        return True
+        return False
+
+    def _recv_one(self, idx: int) -> bool | None:
+        """Read and handle one datagram from link ``idx`` (-1: mocap socket).
+        None if nothing was there; else whether it carried a setpoint."""
+        if idx < 0:
+            if self._mocap_sock is None:
+                return None
+            try:
+                self._mocap_sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                return None
+            except OSError:
+                return False
+            return False
+        if idx >= len(self._links):
+            return None
+        link = self._links[idx]
+        try:
+            data, addr = link.sock.recvfrom(65535)
+        except (BlockingIOError, InterruptedError):
+            return None
+        except OSError:
+            return False
+        st = self.stats
+        st.datagrams_in += 1
+        msgs, clean = link.decode(data)
+        if not clean:
+            st.datagrams_bad += 1
+            st.bad_by_link[link.name] = st.bad_by_link.get(link.name, 0) + 1
+        if not link.learnt and msgs:
+            # The peer is whoever first sent something that decodes (not noise).
+            link.peer = (addr[0], addr[1])
+            link.learnt = True
+        t = self.t_s
+        setpoint = False
+        for m in msgs:
+            st.messages_in += 1
+            self.face.receive(idx, m, t)
+            if is_step_token(m):
+                setpoint = True
+                st.setpoints += 1
+        self._flush(streams=False)
+        return setpoint
