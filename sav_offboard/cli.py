@@ -84,6 +84,22 @@ def sitl_config(
     return _deep_merge(data, wiring)
 
 
+def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
+    """``KEY.PATH=VALUE`` settings (VALUE read as YAML) on top of a config dict."""
+    for item in overrides:
+        key, sep, raw = item.partition("=")
+        if not sep or not key:
+            raise ConfigError("--set", f"{item!r}: expected KEY.PATH=VALUE")
+        node = data
+        parts = key.split(".")
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise ConfigError("--set", f"{key}: {part} is not a section")
+        node[parts[-1]] = yaml.safe_load(raw)
+    return data
+
+
 def start_sitl(
     scenario: str, workdir: Path, ports: dict[str, int], fast: bool, seed: int | None
 ) -> subprocess.Popen[bytes]:
@@ -148,9 +164,12 @@ async def fly_sitl(args: argparse.Namespace) -> dict[str, Any]:
     """Start the SITL, fly the scenario's mission with the daemon, return the summary."""
     workdir = Path(tempfile.mkdtemp(prefix="sav-sitl-"))
     ports = {name: _free_udp_port() for name in ("onboard", "gcs", "mocap")}
+    if not args.fast:
+        ports["gcs"] = 14550  # a ground station (QGroundControl) listening sees it live
     data = sitl_config(args.scenario, args.controller, workdir, ports)
     if args.log_dir is not None:
         data["log"]["dir"] = str(args.log_dir)
+    data = apply_overrides(data, args.set)
     config = parse_config(data, f"<sitl {args.scenario}>")
     proc = start_sitl(args.scenario, workdir, ports, fast=args.fast, seed=args.seed)
     status = _StatusLine()
@@ -197,11 +216,14 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", default="grasp-sphere", help="SITL scenario (with --sitl)")
     p.add_argument("--seed", type=int, default=None, help="SITL seed (with --sitl)")
     speed = p.add_mutually_exclusive_group()
-    speed.add_argument("--fast", dest="fast", action="store_true", default=True,
-                       help="accelerated deterministic time (lock-step; default with --sitl)")
-    speed.add_argument("--realtime", dest="fast", action="store_false", help="real time")
+    speed.add_argument("--fast", dest="fast", action="store_true", default=False,
+                       help="accelerated deterministic time (lock-step simulation)")
+    speed.add_argument("--realtime", dest="fast", action="store_false",
+                       help="real time (the default; QGroundControl on 14550 sees the flight)")
     p.add_argument("--summary-json", type=Path, default=None, help="write the summary here")
     p.add_argument("--log-dir", type=Path, default=None, help="flight logs here")
+    p.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE",
+                   help="override a config key (with --sitl), e.g. mission.hover.duration_s=600")
     p.add_argument("-v", "--verbose", action="count", default=0)
     return p  # fmt: skip
 
