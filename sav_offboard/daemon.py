@@ -116,6 +116,7 @@ class Daemon:
         self._tick_done = asyncio.Event()
         self._watchdog_wall_s = -math.inf
         self._last_tick_s = -math.inf
+        self._t0_s = 0.0
         self._shutdown = False
         self._gripper_applied_us: int | None = None
         self._gripper_failed_us: int | None = None
@@ -406,6 +407,12 @@ class Daemon:
             self._watchdog_wall_s = wall
             self.notifier.watchdog()
         self._last_out = out
+        self._last_error_m = (
+            float(np.linalg.norm(state.p_ned - ref_sample.p_ned))
+            if state is not None and ref_sample is not None
+            else math.nan
+        )
+        self._last_d_ned = d_ned
         if out.done:
             self._finished = True
 
@@ -489,7 +496,13 @@ class Daemon:
         if self.options.status is not None:
             cmd = self._last_command
             solve_ms = cmd.solve_time_s * 1e3 if cmd is not None else math.nan
-            self.options.status(f"t={now:7.2f}s {text} | solve {solve_ms:5.2f} ms")
+            d = getattr(self, "_last_d_ned", np.zeros(3))
+            err = getattr(self, "_last_error_m", math.nan)
+            self.options.status(
+                f"t={now - self._t0_s:6.1f}s {out.state.name:<11} err {err * 100:5.1f} cm "
+                f"d_W ({d[0]:+.2f} {d[1]:+.2f} {d[2]:+.2f}) m/s2 solve {solve_ms:4.2f} ms"
+                f" | {text}"
+            )
 
     def request_shutdown(self) -> None:
         """SIGTERM: land and finish."""
@@ -515,7 +528,7 @@ class Daemon:
             setup = asyncio.create_task(self._setup(), name="setup")
             tasks.append(setup)
             setup.add_done_callback(self._setup_finished)
-            sim_t0 = self.clock.now()
+            sim_t0 = self._t0_s = self.clock.now()
             await self._control_loop()
             if setup.done() and setup.exception() is not None:
                 raise setup.exception()  # type: ignore[misc]
