@@ -113,6 +113,7 @@ def start_sitl(
         "--gripper-link", str(workdir / "gripper"),
         "--duration", "86400",  # the daemon decides when the flight is over
         "-v",  # mode changes and status texts into sitl.log
+        "--result-json", str(workdir / "sitl-result.json"),  # grasp events, object poses
     ]  # fmt: skip
     if fast:
         cmd.append("--lockstep")
@@ -217,7 +218,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=None, help="SITL seed (with --sitl)")
     speed = p.add_mutually_exclusive_group()
     speed.add_argument("--fast", dest="fast", action="store_true", default=False,
-                       help="accelerated deterministic time (lock-step simulation)")
+                       help="accelerated deterministic time: follow the FCU's time stamps "
+                            "(a lock-step simulator: --sitl, or `sav-sitl --lockstep`)")
     speed.add_argument("--realtime", dest="fast", action="store_false",
                        help="real time (the default; QGroundControl on 14550 sees the flight)")
     p.add_argument("--summary-json", type=Path, default=None, help="write the summary here")
@@ -263,7 +265,7 @@ def main(argv: list[str] | None = None) -> int:
 
                 control = replace(config.control, controller=ControllerKind(args.controller))
                 config = replace(config, control=control)
-            summary = asyncio.run(_run_daemon(Daemon(config, DaemonOptions())))
+            summary = asyncio.run(_run_daemon(Daemon(config, DaemonOptions(fast=args.fast))))
     except (ConfigFileError, ConfigError) as exc:
         print(f"sav-offboard: config: {exc}", file=sys.stderr)
         return EXIT_CONFIG

@@ -18,7 +18,7 @@ import logging
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -233,9 +233,12 @@ class Daemon:
 
     def _inputs(self, now: float) -> tuple[MissionInputs, VehicleState | None, Measurement]:
         tel = self.fcu.telemetry
-        hb_ok = self._fresh(tel.heartbeat, now) or (
+        # The link is up while heartbeats come; a link that delivers nothing at all for
+        # as long as the streams may pause is down too (a cut, not an estimator fault).
+        hb_ok = (
             tel.heartbeat is not None
             and now - tel.heartbeat.t_local_s < self.config.fcu.heartbeat_timeout_s
+            and now - self.fcu.last_message_t_s <= _FRESH_S
         )
         lpos = tel.local_position if self._fresh(tel.local_position, now) else None
         att = tel.attitude_q if self._fresh(tel.attitude_q, now) else None
@@ -296,8 +299,16 @@ class Daemon:
             0.0, 0.0, yaw, self.config.control.idle_thrust_norm,
             self.config.control.idle_thrust_norm / self.hover_thrust_norm * GRAVITY_M_S2,
         )
-        if mode is CommandMode.IDLE or out.reference is None or state is None:
+        if mode is CommandMode.IDLE:
             return idle, None
+        if out.reference is None or state is None:
+            # Tracking but blind (no estimate): level at hover thrust, never idle in the
+            # air; the mission lands (or hands the landing to the FCU) from here.
+            level = AttitudeThrustCommand(
+                0.0, 0.0, yaw, self.hover_thrust_norm, GRAVITY_M_S2,
+                CommandStatus.BAD_INPUT, detail="no vehicle estimate",
+            )
+            return level, None
         ref = out.reference
         sample = ref.sample(out.t_s)
         if isinstance(self.controller, Nmpc):
@@ -375,7 +386,7 @@ class Daemon:
         if out.failsafe is not None:
             log.warning("failsafe: %s", out.failsafe.value)
             self.stats.add_failsafe(out.failsafe.name)
-        if out.state is MissionState.LIFT or out.state is MissionState.TRANSPORT:
+        if self.mission.grasp_confirmed:  # its checks passed (added mass), not pressure alone
             self.grasped = True
         tracked = out.command_mode is CommandMode.TRACK
         self.stats.add_step(
@@ -550,4 +561,11 @@ class Daemon:
             wall_s=time.monotonic() - wall0,
             final_state=self.mission.state.name,
             log_dir=str(self.flight_log.directory) if self.flight_log is not None else None,
+            link={
+                "fcu": asdict(self.fcu.counters),
+                "mocap": {
+                    **asdict(self.mocap.connection.counters),
+                    "rejected": self.mocap.rejected,
+                },
+            },
         )

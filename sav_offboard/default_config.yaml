@@ -59,7 +59,11 @@ mission:
     hold_s: 5.0                 # at least 5 s: inflation takes seconds
     ack_timeout_s: 3.0
     confirm_pressure_kpa: 45.0  # the fingers grip firmly from about 45 kPa
-    confirm_added_mass_m_s2: null
+    # Pressure is high whether or not an object is held: the grasp counts only when the
+    # observer's d_ned z (down) rose by this between hovering above the object and the
+    # lift, m/s^2. 110-161 g add about 1.0-1.4; with nothing held it moves 0.02-0.15.
+    confirm_added_mass_m_s2: 0.5
+    confirm_window_s: 1.0       # averaging window of each of those two d_ned z values
     confirm_timeout_s: 5.0
     lift_altitude_m: 1.0
     dropoff_ne_m: [3.5, 0.0]

@@ -6,11 +6,15 @@ reference to fly, what to command, the gripper pulse width, requests to the FCU 
 failsafe raised, if any. The types are in ``sav_offboard.mission_types``.
 
 Plan (kind ``grasp``, paper section IV-A3): PREFLIGHT -> ARMING -> TAKEOFF ->
-GOTO_OBJECT -> DESCEND -> GRASP (inflate, hold >= 5 s, confirm by pressure) -> LIFT
-(optionally confirm by the observer's added-mass estimate) -> TRANSPORT -> RELEASE ->
-RETURN -> LAND -> DISARM -> DONE. Kind ``hover``: TAKEOFF -> HOVER -> LAND; kind
-``trajectory``: TAKEOFF -> GOTO_START -> TRAJECTORY -> RETURN -> LAND. The observer's
-output is not applied on the ground, in TAKEOFF and in LAND.
+GOTO_OBJECT (then, with the added-mass check, hover above the object for the observer's
+baseline) -> DESCEND -> GRASP (inflate, hold >= 5 s, confirm by pressure) -> LIFT
+(confirm by the added mass: the rise of the observer's d_ned z since the baseline) ->
+TRANSPORT -> RELEASE -> RETURN -> LAND -> DISARM -> DONE. The pressure shows that the
+fingers closed, not that they hold something; only the added mass does. A grasp not
+confirmed is abandoned (gripper open, RETURN); ``grasp_confirmed`` tells whether one was.
+Kind ``hover``: TAKEOFF -> HOVER -> LAND; kind ``trajectory``: TAKEOFF -> GOTO_START ->
+TRAJECTORY -> RETURN -> LAND. The observer's output is not applied on the ground, in
+TAKEOFF and in LAND.
 
 Failsafes, checked every step before the state's own logic, first match wins:
 FCU link lost -> ABORTED (stop commanding; the FCU's own failsafe acts). Disarmed in the
@@ -30,6 +34,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections import deque
 from collections.abc import Callable
 
 import numpy as np
@@ -99,6 +104,10 @@ class Mission:
         self._since_t_s: float | None = None  # the current state's "condition holds" timer
         self._ack_t_s: float | None = None
         self._arrived_t_s: float | None = None
+        # the observer's d_ned z (t_s, m/s^2): above the object, then at the lift altitude
+        self._baseline_d_z: deque[tuple[float, float]] = deque()
+        self._lifted_d_z: deque[tuple[float, float]] = deque()
+        self._confirmed = False
         self._offboard_seen = False
         self._solver_bad_since_t_s: float | None = None
         self._resume: MissionState | None = None
@@ -122,6 +131,12 @@ class Mission:
     def state(self) -> MissionState:
         """The current state."""
         return self._state
+
+    @property
+    def grasp_confirmed(self) -> bool:
+        """Whether a grasp passed every configured check (pressure, added mass): set on
+        entering TRANSPORT and kept for the rest of the mission."""
+        return self._confirmed
 
     @property
     def home_p_ned(self) -> FloatArray | None:
@@ -188,6 +203,7 @@ class Mission:
             target = np.array([home[0], home[1], -cfg.takeoff.altitude_m])
             self._move([target], cfg.takeoff.speed_m_s, start=home, yaw0_rad=yaw0)
         elif state is S.GOTO_OBJECT:
+            self._baseline_d_z.clear()
             self._move([np.array([obj_n, obj_e, -g.approach_altitude_m])], self._transit)
         elif state is S.DESCEND:
             self._move([np.array([obj_n, obj_e, -g.grasp_altitude_m])], g.descend_speed_m_s)
@@ -195,8 +211,10 @@ class Mission:
             self._gripper_us = cfg.gripper_pwm.closed_us
             self._move([np.array([obj_n, obj_e, -g.grasp_altitude_m])], g.descend_speed_m_s)
         elif state is S.LIFT:
+            self._lifted_d_z.clear()
             self._move([np.array([obj_n, obj_e, -g.lift_altitude_m])], self._transit)
         elif state is S.TRANSPORT:
+            self._confirmed = True
             n, e = g.dropoff_ne_m
             self._move([np.array([n, e, -g.release_altitude_m])], self._transit)
         elif state is S.RELEASE:
@@ -450,7 +468,36 @@ class Mission:
         self._moving_to(inp, nxt)
 
     def _goto_object(self, inp: MissionInputs) -> None:
-        self._moving_to(inp, S.DESCEND)
+        g = self.config.grasp
+        if g.confirm_added_mass_m_s2 is None:
+            self._moving_to(inp, S.DESCEND)
+            return
+        if self._arrived_t_s is None:
+            if self._arrived(inp):
+                self._arrived_t_s = self._t_s
+            elif self._t_s > self._move_end_t_s + self.config.tolerance.settle_timeout_s:
+                self._raise(FailsafeReason.TARGET_NOT_REACHED)
+                self._enter(S.LAND)
+                return
+            else:
+                return
+        # Hover above the object: the observer's baseline, clear of the surface's
+        # ground effect, at the height the lift comes back to.
+        self._sample_d_z(inp, self._baseline_d_z)
+        if self._t_s - self._arrived_t_s >= g.confirm_window_s:
+            self._enter(S.DESCEND)
+
+    def _sample_d_z(self, inp: MissionInputs, window: deque[tuple[float, float]]) -> None:
+        """Keep the observer's finite d_ned z samples of the last ``confirm_window_s``."""
+        d_z = math.nan if inp.d_ned is None else float(inp.d_ned[2])
+        if math.isfinite(d_z):
+            window.append((self._t_s, d_z))
+        while window and window[0][0] < self._t_s - self.config.grasp.confirm_window_s:
+            window.popleft()
+
+    @staticmethod
+    def _mean_d_z(window: deque[tuple[float, float]]) -> float:
+        return sum(d for _, d in window) / len(window) if window else math.nan
 
     def _descend(self, inp: MissionInputs) -> None:
         self._moving_to(inp, S.GRASP)
@@ -497,10 +544,13 @@ class Mission:
         if g.confirm_added_mass_m_s2 is None:
             self._enter(S.TRANSPORT)
             return
-        d_z = math.nan if inp.d_ned is None else float(inp.d_ned[2])
-        if math.isfinite(d_z) and d_z >= g.confirm_added_mass_m_s2:
+        self._sample_d_z(inp, self._lifted_d_z)
+        held_s = self._t_s - self._arrived_t_s
+        # NaN (no observer, no baseline) never passes: the grasp is then abandoned
+        added = self._mean_d_z(self._lifted_d_z) - self._mean_d_z(self._baseline_d_z)
+        if held_s >= g.confirm_window_s and added >= g.confirm_added_mass_m_s2:
             self._enter(S.TRANSPORT)
-        elif self._t_s - self._arrived_t_s >= g.confirm_timeout_s:
+        elif held_s >= g.confirm_timeout_s:
             self._abandon_grasp(FailsafeReason.GRASP_NOT_CONFIRMED)
 
     def _transport(self, inp: MissionInputs) -> None:

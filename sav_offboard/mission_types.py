@@ -228,11 +228,17 @@ class GraspConfig:
     """A gripper command not acknowledged by then has failed, s."""
     confirm_pressure_kpa: float | None = 45.0
     """Grasp confirmed when the gripper pressure reaches this, kPa (null: not checked)."""
-    confirm_added_mass_m_s2: float | None = None
-    """After the lift, grasp confirmed when the observer's d_ned z (down) exceeds this,
-    m/s^2 (about g * dm / (m + dm); null: not checked)."""
+    confirm_added_mass_m_s2: float | None = 0.5
+    """After the lift, grasp confirmed when the observer's d_ned z (down) has risen by at
+    least this since before the grasp, m/s^2 (null: not checked). A mass dm on a vehicle
+    of mass m adds about g * dm / (m + dm): about 1 m/s^2 for 110-161 g. The gripper's
+    pressure is high whether or not it holds something; the added mass is not."""
+    confirm_window_s: float = 1.0
+    """d_ned z is averaged over this long, s: hovering at the approach point before the
+    descent (the baseline, clear of the surface's ground effect) and at the lift altitude."""
     confirm_timeout_s: float = 5.0
-    """Wait this long past ``hold_s`` (or after the lift) for the confirmation, s."""
+    """Wait this long past ``hold_s`` (pressure) or after reaching the lift altitude (added
+    mass) for the confirmation, s."""
     lift_altitude_m: float = 1.0
     """Altitude to lift the object to before transport, m."""
     dropoff_ne_m: tuple[float, float] = (3.5, 0.0)
@@ -268,8 +274,14 @@ class GraspConfig:
         )
         if self.confirm_pressure_kpa is not None:
             _positive(("confirm_pressure_kpa", self.confirm_pressure_kpa))
+        _positive(("confirm_window_s", self.confirm_window_s))
         if self.confirm_added_mass_m_s2 is not None:
             _positive(("confirm_added_mass_m_s2", self.confirm_added_mass_m_s2))
+            _check(
+                self.confirm_timeout_s >= self.confirm_window_s,
+                "confirm_timeout_s",
+                "must be >= confirm_window_s (the added mass is averaged over the window)",
+            )
 
 
 @dataclass(frozen=True)

@@ -2,23 +2,38 @@
 
     sav-sitl [--scenario NAME|PATH] [--seed N] [--lockstep | --speed X] [--bind HOST]
              [--onboard-target HOST:PORT] [--gcs-target HOST:PORT]
-             [--mocap-target HOST:PORT] [--gripper-link PATH] [--duration S] [-v]
+             [--mocap-target HOST:PORT] [--gripper-link PATH] [--duration S]
+             [--result-json PATH] [-v]
 
 It prints its ports and the gripper's serial port, then runs until Ctrl-C or the
-duration (sim seconds).
+duration (sim seconds). With ``--result-json`` (or ``$SAV_SITL_RESULT_JSON``, for a
+simulator started by another program) it writes, at exit, what happened to the objects:
+
+    {"scenario": str, "seed": int, "t_end_s": float,
+     "events": [{"t_s", "object", "outcome", "reason", "probability", "detail"}, ...],
+     "objects": [{"name", "p_ned_m": [n, e, d], "held", "surface"}, ...]}
+
+``outcome`` is attached / failed / released, ``reason`` a GraspFailure name (null unless
+failed), ``probability`` the attempt's success chance; ``objects`` is the final state.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import logging
+import os
 import signal
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 from types import FrameType
+from typing import Any
 
 from sitl.scenario import ScenarioError, load_scenario, scenario_names
 from sitl.sim import SimConfig, SimError, Simulator, parse_hostport
+
+RESULT_ENV = "SAV_SITL_RESULT_JSON"
 
 
 def _hostport(text: str) -> tuple[str, int]:
@@ -54,9 +69,32 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gripper-link", default=None, help="symlink to create to the gripper pty")
     p.add_argument("--no-gripper", action="store_true", help="no gripper serial port")
     p.add_argument("--duration", type=float, default=None, help="stop after S sim seconds")
+    p.add_argument("--result-json", type=Path, default=os.environ.get(RESULT_ENV) or None,
+                   help=f"write grasp events and final object states here at exit "
+                        f"(default ${RESULT_ENV})")
     p.add_argument("-v", "--verbose", action="count", default=0,
                    help="log mode changes and status texts (-vv: debug)")
     return p
+
+
+def run_result(sim: Simulator) -> dict[str, Any]:
+    """What happened to the objects in ``sim`` (the ``--result-json`` document)."""
+    return {
+        "scenario": sim.scenario.name,
+        "seed": sim.scenario.seed,
+        "t_end_s": sim.t_s,
+        "events": [
+            {"t_s": e.t_s, "object": e.name, "outcome": e.outcome.value,
+             "reason": e.reason.name if e.reason is not None else None,
+             "probability": e.probability, "detail": e.detail}
+            for e in sim.grasp_events
+        ],
+        "objects": [
+            {"name": o.name, "p_ned_m": [float(x) for x in o.p_ned], "held": o.held,
+             "surface": o.surface}
+            for o in sim.grasp.objects
+        ],
+    }  # fmt: skip
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -105,6 +143,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         pass
     finally:
         sim.close()
+        if args.result_json is not None:
+            args.result_json.write_text(json.dumps(run_result(sim), indent=2) + "\n")
     st = sim.stats
     print(f"sav-sitl: stopped at t={sim.t_s:.3f} s; {st.messages_out} messages out, "
           f"{st.messages_in} in, {st.datagrams_bad} bad datagrams", flush=True)

@@ -16,7 +16,10 @@ The grasp rule, evaluated once each time the finger pressure rises through
    (depth window);
 5. the horizontal offset of the object from the palm, normalised by the clearance
    between object and open fingertips (plus the fingers' compliance), r < 1;
-6. the grasp holds with probability ``grip_quality * (1 - r^2)`` (one draw from the
+6. the grasp holds with probability ``grip_quality * s``: s = 1 while the object lies
+   inside the open fingertips' opening (the closing fingers meet it and centre it; the
+   paper's failures came from the grip, not the reach), then falling linearly to 0 at
+   r = 1 across the margin only the fingers' compliance covers (one draw from the
    generator per attempt: deterministic given the generator and the pose).
 A held object is a payload of the plant at the pose it was grasped in. When the pressure
 falls below ``release_threshold_kpa`` it drops onto the surface below it.
@@ -393,27 +396,31 @@ class GraspWorld:
             if mis > math.radians(20.0):
                 return fail(GraspFailure.MISALIGNED, f"{math.degrees(mis):.1f} deg")
             across = abs(length * math.sin(mis)) + abs(width * math.cos(mis))
-            ey_max = 0.5 * (geo.h_tolerance_m[1] - across) + geo.compliance_m
-            ex_max = 0.5 * (length - geo.h_tolerance_m[0]) + 0.5 * geo.finger_width_m \
-                + geo.compliance_m
+            ey_open = 0.5 * (geo.h_tolerance_m[1] - across)
+            ex_open = 0.5 * (length - geo.h_tolerance_m[0]) + 0.5 * geo.finger_width_m
+            ey_max = ey_open + geo.compliance_m
+            ex_max = ex_open + geo.compliance_m
             if ey_max <= 0.0:
                 return fail(GraspFailure.WRONG_SHAPE, f"{across:.3f} m too wide")
             r = math.hypot(ex / ex_max, ey / ey_max)
+            r_open = math.hypot(ex / ex_open, ey / ey_open) if ey_open > 0.0 else math.inf
         else:
             if p.shape is ObjectShape.CYLINDER:
                 return fail(GraspFailure.WRONG_SHAPE, "cylinder on the X-base")
             extent = length if p.shape is ObjectShape.SPHERE else math.hypot(length, width)
-            r_max = 0.5 * (geo.x_tolerance_m - extent) + geo.compliance_m
+            r_open_m = 0.5 * (geo.x_tolerance_m - extent)
+            r_max = r_open_m + geo.compliance_m
             if r_max <= 0.0:
                 return fail(GraspFailure.WRONG_SHAPE, f"{extent:.3f} m too wide")
             r = math.hypot(ex, ey) / r_max
+            r_open = math.hypot(ex, ey) / r_open_m if r_open_m > 0.0 else math.inf
         if depth < lo:
             return fail(GraspFailure.TOO_HIGH, f"depth {depth * 1000:.0f} mm < {lo * 1000:.0f}")
         if depth > hi:
             return fail(GraspFailure.TOO_LOW, f"depth {depth * 1000:.0f} mm > {hi * 1000:.0f}")
         if r >= 1.0:
             return fail(GraspFailure.OFF_CENTRE, f"offset ({ex:.3f}, {ey:.3f}) m, r {r:.2f}")
-        prob = p.grip_quality * (1.0 - r * r)
+        prob = p.grip_quality * _centring_share(r, r_open)
         if float(self._rng.random()) >= prob:
             return GraspEvent(t_s, p.name, GraspOutcome.FAILED, GraspFailure.SLIPPED, prob,
                               detail=f"r {r:.2f}")
@@ -477,6 +484,16 @@ class GraspWorld:
         if o.slosh is None:
             return (0.0, 0.0)
         return (o.slosh.x[0], o.slosh.x[1])
+
+
+def _centring_share(r: float, r_open: float) -> float:
+    """Share of grasps the position allows at normalised offset ``r`` (< 1, compliance
+    included) when ``r_open`` is the same offset normalised by the opening alone: all
+    while the object is inside the opening, then linearly down to none at r = 1."""
+    if r_open <= 1.0:
+        return 1.0
+    r_edge = r / r_open  # where this direction of offset leaves the opening (0 if none)
+    return max(0.0, (1.0 - r) / (1.0 - r_edge))
 
 
 def _slosh_key(name: str) -> str:

@@ -88,6 +88,8 @@ class FcuLink:
         self.telemetry = VehicleTelemetry()
         self.flavour: Flavour | None = None
         self.acks_unmatched = 0
+        self.last_message_t_s = -math.inf
+        """When the newest message from the FCU arrived (the link's clock), s."""
         self.connection = MavConnection(
             url,
             self._handle,
@@ -144,6 +146,7 @@ class FcuLink:
         if msg.get_srcSystem() != self.target_system:
             self.counters.foreign += 1
             return
+        self.last_message_t_s = self._clock()
         mtype = msg.get_type()
         now = self._clock()
         tel = self.telemetry

@@ -2,6 +2,18 @@
 
 Each reading is the truth plus a constant bias plus seeded white noise. The accelerometer
 reads specific force in FRD (about (0, 0, -g) at rest).
+
+What PX4 publishes is not the raw reading: HIGHRES_IMU carries the IMU minus EKF2's
+in-run bias estimates (``estimator_sensor_bias``; ``streams/HIGHRES_IMU.hpp``), for the
+accelerometer and the gyroscope. That estimate is modelled, not filtered: it starts at zero
+at boot (so the first samples show the whole raw bias) and converges with a time constant
+towards a share of the true bias. EKF2 learns the vertical accelerometer bias well (height
+and vertical velocity are aided) and the horizontal ones only partly (in a steady hover
+they are hard to tell from a tilt), so a small residual stays: with the defaults, 20 % of
+the horizontal and 10 % of the vertical bias, about 0.01 m/s^2 for the hover scenario's
+biases. The gyroscope bias is learned fully with the estimator's ``gyro_bias_tau_s``.
+``Sensors.last_imu`` is the published sample; ``sample_imu`` returns the raw one (the
+estimator removes its own gyro bias estimate from it).
 """
 
 from __future__ import annotations
@@ -28,6 +40,21 @@ class SensorNoise:
     gyro_bias_frd_rad_s: Vec3 = (math.radians(0.05), math.radians(-0.03), math.radians(0.02))
     mag_noise_gauss: float = 0.002
     baro_noise_hpa: float = 0.01
+    accel_bias_learned: Vec3 = (0.8, 0.8, 0.9)
+    """Share of each accelerometer bias EKF2's estimate converges to, 0..1 (FRD)."""
+    accel_bias_tau_s: float = 5.0
+    """Time constant of the accelerometer bias estimate from boot, s."""
+    gyro_bias_learned: float = 1.0
+    """Share of the gyroscope bias the estimate converges to, 0..1."""
+    gyro_bias_tau_s: float = 10.0
+    """Time constant of the gyroscope bias estimate from boot, s (the estimator's own)."""
+
+    def __post_init__(self) -> None:
+        shares = (*self.accel_bias_learned, self.gyro_bias_learned)
+        if not all(0.0 <= k <= 1.0 for k in shares):
+            raise ValueError("sensor bias learned shares must be in [0, 1]")
+        if not (self.accel_bias_tau_s > 0.0 and self.gyro_bias_tau_s > 0.0):
+            raise ValueError("sensor bias time constants must be > 0")
 
 
 @dataclass(frozen=True)
@@ -47,10 +74,25 @@ class Sensors:
         self._rng = rng
         self.accel_bias_frd: Vec3 = self.noise.accel_bias_frd_m_s2
         self.gyro_bias_frd: Vec3 = self.noise.gyro_bias_frd_rad_s
-        self.last_imu = ImuSample(0.0, (0.0, 0.0, -9.80665), (0.0, 0.0, 0.0))
+        self.last_raw_imu = ImuSample(0.0, (0.0, 0.0, -9.80665), (0.0, 0.0, 0.0))
+        # as PX4 publishes it (HIGHRES_IMU): the raw sample minus EKF2's bias estimates
+        self.last_imu = self.last_raw_imu
+
+    def bias_estimates(self, t_s: float) -> tuple[Vec3, Vec3]:
+        """EKF2's accelerometer (m/s^2) and gyroscope (rad/s) bias estimates at ``t_s``
+        (s since boot), FRD."""
+        n = self.noise
+        ka = 1.0 - math.exp(-max(t_s, 0.0) / n.accel_bias_tau_s)
+        kg = n.gyro_bias_learned * (1.0 - math.exp(-max(t_s, 0.0) / n.gyro_bias_tau_s))
+        ab, gb, share = self.accel_bias_frd, self.gyro_bias_frd, n.accel_bias_learned
+        return (
+            (ab[0] * share[0] * ka, ab[1] * share[1] * ka, ab[2] * share[2] * ka),
+            (gb[0] * kg, gb[1] * kg, gb[2] * kg),
+        )
 
     def sample_imu(self, t_s: float, specific_force_frd: Vec3, w_frd: Vec3) -> ImuSample:
-        """A new IMU reading of the true specific force (m/s^2) and body rates (rad/s)."""
+        """A new raw IMU reading of the true specific force (m/s^2) and body rates (rad/s),
+        FRD; also updates ``last_imu``, the published one."""
         n = self.noise
         e = self._rng.standard_normal(6)
         ab, gb = self.accel_bias_frd, self.gyro_bias_frd
@@ -67,7 +109,14 @@ class Sensors:
                 w_frd[2] + gb[2] + n.gyro_noise_rad_s * float(e[5]),
             ),
         )
-        self.last_imu = s
+        self.last_raw_imu = s
+        ae, ge = self.bias_estimates(t_s)
+        a, g = s.accel_frd, s.gyro_frd
+        self.last_imu = ImuSample(
+            t_s,
+            (a[0] - ae[0], a[1] - ae[1], a[2] - ae[2]),
+            (g[0] - ge[0], g[1] - ge[1], g[2] - ge[2]),
+        )
         return s
 
     def mag_frd(self, q_ned_frd: Quat) -> Vec3:

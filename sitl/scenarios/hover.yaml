@@ -74,6 +74,8 @@ noise:
   imu:                                 # for the flight controller's sensor model
     accel_noise_std_m_s2: 0.35         # per sample, vibration included
     gyro_noise_std_deg_s: 0.3
+    # Raw biases. HIGHRES_IMU carries the reading minus EKF2's bias estimate, which grows
+    # from zero at boot (tau 5 s) to 80 % (x, y) and 90 % (z) of them (sitl/px4/sensors.py).
     accel_bias_m_s2: [0.06, -0.04, -0.07]   # PX4 SIH at rest read about -9.88 on z
     gyro_bias_deg_s: [0.05, -0.03, 0.02]
   mocap:                               # paper: VICON ground truth

@@ -180,16 +180,32 @@ def _success_rate(name: str, offset: tuple[float, float, float], n: int = 300) -
     return wins / n
 
 
-def test_success_chance_falls_with_offset_and_follows_the_grip_quality() -> None:
+def test_success_chance_follows_the_grip_quality_inside_the_opening_then_falls() -> None:
+    # The bottle across: (90 - 60) / 2 = 15 mm of opening, then 10 mm of compliance.
     # 300 attempts each: a standard deviation of about 0.03 on each rate.
     centred = _success_rate("grasp-bottle", (0.0, 0.0, 0.0))
-    half = _success_rate("grasp-bottle", (0.0, 0.0125, 0.0))   # r = 0.5 across
-    edge = _success_rate("grasp-bottle", (0.0, 0.0225, 0.0))   # r = 0.9
-    assert centred == pytest.approx(0.75, abs=0.1)             # the bottle's quality
-    assert half == pytest.approx(0.75 * (1 - 0.5**2), abs=0.1)
-    assert edge == pytest.approx(0.75 * (1 - 0.9**2), abs=0.07)
-    assert edge < half < centred
+    inside = _success_rate("grasp-bottle", (0.0, 0.0125, 0.0))  # in the opening
+    pushed = _success_rate("grasp-bottle", (0.0, 0.0200, 0.0))  # 5 of 10 mm pushed
+    edge = _success_rate("grasp-bottle", (0.0, 0.0235, 0.0))    # 8.5 of 10 mm pushed
+    assert centred == pytest.approx(0.75, abs=0.1)              # the bottle's quality
+    assert inside == pytest.approx(0.75, abs=0.1)
+    assert pushed == pytest.approx(0.75 * 0.5, abs=0.1)
+    assert edge == pytest.approx(0.75 * 0.15, abs=0.06)
+    assert edge < pushed < inside
     assert _success_rate("grasp-sphere", (0.0, 0.0, 0.0), 50) == 1.0
+
+    def chance(name: str, offset: tuple[float, float, float]) -> float:
+        _, plant, world, _obj = setup(name, offset_m=offset)
+        (ev,) = world.step(plant, 50.0, 0.0)
+        return ev.probability
+
+    # X-base: (160 - 70) / 2 = 45 mm of radial opening, then 10 mm of compliance
+    assert chance("grasp-sphere", (0.03, 0.03, 0.0)) == 1.0     # 42 mm off
+    assert chance("grasp-sphere", (0.035, 0.035, 0.0)) == pytest.approx(
+        (55 - 49.5) / 10, abs=0.01)                               # 4.5 of 10 mm pushed
+    # the tube across: (90 - 66) / 2 = 12 mm of opening
+    assert chance("grasp-tube", (0.0, 0.011, 0.0)) == pytest.approx(0.93)
+    assert chance("grasp-tube", (0.0, 0.017, 0.0)) == pytest.approx(0.93 * 0.5, abs=0.01)
 
 
 def test_an_attempt_is_deterministic_given_the_generator_and_pose() -> None:

@@ -3,7 +3,9 @@
 The world below is the smallest thing that answers the mission like an FCU, a vehicle and
 a gripper would: it follows the reference exactly (so arrivals are decided by the plan,
 not by a controller), honours requests on the next step, acknowledges gripper commands
-after a delay and inflates over two seconds. Faults are injected by flipping its fields.
+after a delay and inflates over two seconds; fingers firm on the object pick it up, and
+the observer's d_ned z then rises by the object's g dm / (m + dm). Faults are injected by
+flipping its fields.
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ S = MissionState
 F = FailsafeReason
 DT_S = 0.02
 GROUND_Z = -0.05  # the vehicle's origin stands 5 cm above the NED origin
+SURFACE_Z = -0.6  # below this (NED z) over the object, the table's ground effect is felt
 
 
 @dataclass
@@ -59,7 +62,13 @@ class World:
     pressure_kpa: float = 0.0
     inflate_kpa_s: float = 25.0
     solver_ok: bool = True
-    d_ned: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    d_ned: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, -0.3]))
+    """The observer's d_ned with nothing held (a hover-thrust error makes it nonzero)."""
+    observer: bool = True  # False: no estimate (d_ned None)
+    holds_object: bool = True  # False: the fingers close on nothing
+    object_d_z: float = 1.0  # what a held object adds to d_ned z, m/s^2
+    surface_d_z: float = 0.0  # added below SURFACE_Z (ground effect over the table), m/s^2
+    holding: bool = False
     accepts_offboard: bool = True
     accepts_arm: bool = True
     accepts_disarm: bool = True
@@ -75,9 +84,17 @@ class World:
             armed=self.armed, in_offboard=self.in_offboard, mocap_age_s=age,
             estimator_ok=self.estimator_ok, gripper_ok=self.gripper_ok,
             gripper_pressure_kpa=self.pressure_kpa, gripper_applied_us=self.applied_us,
-            gripper_failed_us=self.failed_us, solver_ok=self.solver_ok, d_ned=self.d_ned.copy(),
+            gripper_failed_us=self.failed_us, solver_ok=self.solver_ok, d_ned=self.observed_d(),
             shutdown_requested=self.shutdown, yaw_rad=0.0,
         )  # fmt: skip
+
+    def observed_d(self) -> np.ndarray | None:
+        if not self.observer:
+            return None
+        d = self.d_ned.copy()
+        d[2] += (self.object_d_z if self.holding else 0.0) + (
+            self.surface_d_z if self.p_ned[2] > SURFACE_Z else 0.0)
+        return d
 
     def answer(self, out: MissionOutput, closed_us: int = 1600) -> None:
         """Apply the mission's output and advance to the next step."""
@@ -117,6 +134,10 @@ class World:
                 self.failed_us = None
         rate = self.inflate_kpa_s if self.applied_us == closed_us else -4 * self.inflate_kpa_s
         self.pressure_kpa = min(max(self.pressure_kpa + rate * DT_S, 0.0), 50.0)
+        if self.applied_us == closed_us and self.pressure_kpa >= 45.0 and self.holds_object:
+            self.holding = True
+        elif self.pressure_kpa < 15.0:
+            self.holding = False  # released (dropped at the drop-off)
         self.t_s = t_next
 
 
@@ -438,14 +459,105 @@ def test_gripper_link_lost_while_carrying_is_reported_once_and_carried_on() -> N
     assert first(outs, S.TRANSPORT).gripper_pwm_us == 1600
 
 
-@pytest.mark.parametrize(("d_z", "confirmed"), [(1.2, True), (0.2, False)])
-def test_added_mass_check_after_lift(d_z: float, confirmed: bool) -> None:
-    cfg = dataclasses.replace(
-        GRASP, grasp=dataclasses.replace(GRASP.grasp, confirm_added_mass_m_s2=0.8))
-    load = at_state(S.LIFT, lambda w: setattr(w, "d_ned", np.array([0.0, 0.0, d_z])))
-    outs, _ = fly(cfg, hooks=[load])
-    assert (S.TRANSPORT in states(outs)) == confirmed
+def _confirmed(world: World, cfg: MissionConfig = GRASP) -> tuple[bool, list[MissionOutput]]:
+    mission = Mission(cfg)
+    outs: list[MissionOutput] = []
+    while world.t_s < 200.0:
+        out = mission.step(world.t_s, world.inputs())
+        outs.append(out)
+        if out.done:
+            break
+        world.answer(out, cfg.gripper_pwm.closed_us)
+    return mission.grasp_confirmed, outs
+
+
+def test_a_grasp_counts_only_when_the_added_mass_shows() -> None:
+    world = World()
+    ok, outs = _confirmed(world)
+    assert ok and states(outs) == NOMINAL_GRASP and events(outs) == []
+    assert not world.holding  # carried, then released
+    # not confirmed before the lift has shown the mass
+    mission = Mission(GRASP)
+    w2 = World()
+    while w2.t_s < 200.0:
+        out = mission.step(w2.t_s, w2.inputs())
+        assert mission.grasp_confirmed == (out.state not in NOMINAL_GRASP[:7])
+        if out.state is S.TRANSPORT:
+            break
+        w2.answer(out, GRASP.gripper_pwm.closed_us)
+    # it hovered above the object for the baseline before descending
+    goto = [o for o in outs if o.state is S.GOTO_OBJECT]
+    ref = goto[-1].reference
+    assert ref is not None
+    held = [o for o in goto if np.allclose(ref.sample(o.t_s).p_ned, [1.0, 0.0, -1.0])]
+    assert held[-1].t_s - held[0].t_s >= GRASP.grasp.confirm_window_s - DT_S
+    # and averaged at the lift altitude before flying on
+    lift = [o for o in outs if o.state is S.LIFT]
+    assert lift[-1].t_s - lift[0].t_s >= GRASP.grasp.confirm_window_s
+
+
+def test_fingers_closed_on_nothing_abandon_the_grasp_and_land() -> None:
+    # The pressure rises as high as with an object: only the missing mass tells. The
+    # table's ground effect (felt at the grasp point) must not pass for one either.
+    ok, outs = _confirmed(World(holds_object=False, surface_d_z=-0.6))
+    assert not ok
+    assert events(outs) == [F.GRASP_NOT_CONFIRMED]
+    assert S.LIFT in states(outs) and S.TRANSPORT not in states(outs)
+    assert states(outs)[-5:] == [S.LIFT, S.RETURN, S.LAND, S.DISARM, S.DONE]
+    lift = [o for o in outs if o.state is S.LIFT]
+    g = GRASP.grasp
+    assert lift[-1].t_s - lift[0].t_s >= g.confirm_timeout_s  # it waited for the mass
+    assert first(outs, S.RETURN).gripper_pwm_us == GRASP.gripper_pwm.open_us
+    assert outs[-1].done and outs[-1].active_failsafe is F.GRASP_NOT_CONFIRMED
+
+
+@pytest.mark.parametrize(("base_d_z", "holds", "confirmed"), [
+    (0.8, False, False),   # d_ned z high all along (a heavy vehicle): no object
+    (-1.0, True, True),    # d_ned z low all along: it rises to 0.0 with the object
+    (-1.0, False, False),
+])
+def test_it_is_the_rise_of_d_z_that_counts(base_d_z: float, holds: bool,
+                                            confirmed: bool) -> None:
+    world = World(d_ned=np.array([0.0, 0.0, base_d_z]), holds_object=holds)
+    ok, outs = _confirmed(world)
+    assert ok == confirmed == (S.TRANSPORT in states(outs))
     assert events(outs) == ([] if confirmed else [F.GRASP_NOT_CONFIRMED])
+
+
+def test_a_noisy_observer_still_tells_held_from_empty() -> None:
+    # d_ned z with 0.15 m/s^2 of white noise per step and a 0.1 m/s^2 wander (seeded)
+    for holds in (True, False):
+        rng = np.random.default_rng(7)
+        world = World(holds_object=holds)
+        base = world.d_ned.copy()
+
+        def noisy(w: World, out: MissionOutput, base: np.ndarray = base,
+                  rng: np.random.Generator = rng) -> None:
+            w.d_ned = base + np.array([0.0, 0.0, 0.15 * rng.standard_normal()
+                                       + 0.1 * math.sin(0.5 * w.t_s)])
+
+        outs, _ = fly(GRASP, world, hooks=[noisy])
+        assert (S.TRANSPORT in states(outs)) == holds
+
+
+def test_without_an_observer_a_grasp_is_never_confirmed() -> None:
+    ok, outs = _confirmed(World(observer=False))
+    assert not ok and events(outs) == [F.GRASP_NOT_CONFIRMED]
+
+
+def test_added_mass_check_off_trusts_the_pressure() -> None:
+    cfg = dataclasses.replace(
+        GRASP, grasp=dataclasses.replace(GRASP.grasp, confirm_added_mass_m_s2=None))
+    ok, outs = _confirmed(World(holds_object=False), cfg)
+    assert ok and S.TRANSPORT in states(outs) and events(outs) == []
+
+
+def test_added_mass_window_must_fit_in_the_timeout() -> None:
+    with pytest.raises(ValueError, match="confirm_timeout_s"):
+        GraspConfig(confirm_window_s=3.0, confirm_timeout_s=2.0)
+    with pytest.raises(ValueError, match="confirm_window_s"):
+        GraspConfig(confirm_window_s=0.0)
+    GraspConfig(confirm_window_s=3.0, confirm_timeout_s=2.0, confirm_added_mass_m_s2=None)
 
 
 def test_arming_refused_gives_up_and_disarms() -> None:
