@@ -3,13 +3,23 @@ wall-clock second, in the situations a flight goes through.
 
     python -m bench.plant_step --json [--sim-seconds 5]
 
-One JSON line per case: p50/p99/max per substep (us), sim_s_per_wall_s, machine.
+One JSON line per case: p50/p99/max per substep (us), sim_s_per_wall_s, the share of
+steps that ended with a contact point on the ground (``on_ground_share``: a step in
+contact evaluates the four-point ground model at every RK4 stage, about twice the cost
+of one in the air), machine.
+
+The air cases hold the vehicle in a hover with a small PD loop on the truth (computed
+between the timed steps, so only ``Plant.step`` is timed) plus a torque wobble, so the
+attitude moves as it does under a controller; open loop the vehicle would tip over and
+finish the run lying on the floor.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
+import os
 import platform
 import time
 from collections.abc import Callable
@@ -36,11 +46,20 @@ def _hover_in_air(payload: bool) -> tuple[Plant, Callable[[Plant, int], tuple[fl
         plant.attach_payload("lipo", 0.257, (0.03, 0.05, -0.045), (6e-5, 1.8e-4, 2.1e-4))
     cmd = plant.hover_motor_cmd()
     plant.settle_motors(cmd)
+    hover = sum(cmd) / 4.0
 
-    # A little torque wobble, so the attitude moves as it does under a controller.
     def command(p: Plant, k: int) -> tuple[float, ...]:
-        w = 0.02 * np.sin(0.01 * k)
-        return tuple(c + w * s for c, s in zip(cmd, (1.0, 1.0, -1.0, -1.0), strict=True))
+        # PD on height and attitude (small angles: 2 q_xyz is the rotation vector) plus a
+        # yaw torque wobble: enough to keep it airborne and nearly level (it drifts
+        # sideways; the exact loop does not matter to the cost).
+        s = p.state
+        z, vz = float(s.p_ned[2]), float(s.v_ned[2])
+        _, qx, qy, qz = s.q_ned_frd.tolist()
+        wx, wy, wz = s.w_frd.tolist()
+        thrust = hover + 0.3 * (z + 1.0) + 0.2 * vz
+        wobble = 0.02 * math.sin(0.01 * k)
+        torque = (-1.2 * qx - 0.12 * wx, -1.2 * qy - 0.12 * wy, -0.5 * qz - 0.05 * wz + wobble)
+        return mix_quad_x(thrust, torque)
 
     return plant, command
 
@@ -66,17 +85,19 @@ def run_case(case: Case, sim_seconds: float) -> dict[str, object]:
     plant, command = case.make()
     n_steps = round(sim_seconds / case.dt_s)
     subs = max(1, round(case.dt_s / plant.env.integration_step_s))
-    cmds = [command(plant, k) for k in range(n_steps)]
     for k in range(min(200, n_steps)):  # warm up caches and branch history
-        plant.step(cmds[k], case.dt_s)
-    per_sub_us = np.empty(n_steps)
+        plant.step(command(plant, k), case.dt_s)
+    per_sub_ns = np.empty(n_steps)
+    on_ground = 0
     clock = time.perf_counter_ns
-    wall0 = time.perf_counter()
     for k in range(n_steps):
+        cmd = command(plant, k)
         t0 = clock()
-        plant.step(cmds[k], case.dt_s)
-        per_sub_us[k] = (clock() - t0) / 1000.0 / subs
-    wall = time.perf_counter() - wall0
+        plant.step(cmd, case.dt_s)
+        per_sub_ns[k] = clock() - t0
+        on_ground += plant.on_ground
+    per_sub_us = per_sub_ns / 1000.0 / subs
+    wall = float(per_sub_ns.sum()) * 1e-9
     return {
         "bench": "plant_step",
         "case": case.name,
@@ -86,6 +107,8 @@ def run_case(case: Case, sim_seconds: float) -> dict[str, object]:
         "p99_us": round(float(np.percentile(per_sub_us, 99)), 2),
         "max_us": round(float(per_sub_us.max()), 2),
         "sim_s_per_wall_s": round(n_steps * case.dt_s / wall, 1),
+        "on_ground_share": round(on_ground / n_steps, 3),
+        "load_avg_1m": round(os.getloadavg()[0], 2),
         "machine": f"{platform.node()} {platform.machine()}",
         "python": platform.python_version(),
     }

@@ -11,7 +11,11 @@ Two cases, each with every socket live and every message encoded and decoded:
   per 10 ms control step, decoding all telemetry (the deterministic test setup).
 
 One JSON line per case: the overall ratio and p50/p99/max of the wall time taken by
-each simulated second (as sim-s per wall-s), plus the machine.
+each simulated second (as sim-s per wall-s), plus the machine. Also the simulator
+process's CPU time per simulated second (``sim_cpu_ms_per_sim_s``: what the simulator
+itself costs, less sensitive than wall time to other work on a shared machine) and the
+1-minute load average when the case started (``load_avg_1m``: 2 or more on 2 cores
+means the wall-time figures are shared with someone else).
 """
 
 from __future__ import annotations
@@ -167,8 +171,11 @@ def run_free(sim_seconds: float) -> dict[str, Any]:
     samples: list[tuple[float, float]] = []
     done = threading.Event()
     th = threading.Thread(target=_sample, args=(sim, done, samples), daemon=True)
+    load = os.getloadavg()[0]
     th.start()
+    cpu0 = time.process_time()
     sim.run()
+    cpu = time.process_time() - cpu0
     samples.append((time.perf_counter(), sim.t_s))
     done.set()
     th.join()
@@ -176,7 +183,9 @@ def run_free(sim_seconds: float) -> dict[str, Any]:
     stop.set()
     decoded = count_q.get(timeout=30)
     reader.join(10)
-    return _summary("free", samples, {"final_z_m": round(float(sim.plant.state.p_ned[2]), 3),
+    return _summary("free", samples, {"sim_cpu_ms_per_sim_s": round(cpu / sim.t_s * 1e3, 2),
+                                      "load_avg_1m": round(load, 2),
+                                      "final_z_m": round(float(sim.plant.state.p_ned[2]), 3),
                                       "messages_out": sim.stats.messages_out,
                                       "mocap_out": sim.stats.mocap_out,
                                       "decoded_by_reader": decoded})
@@ -198,15 +207,20 @@ def run_lockstep(sim_seconds: float) -> dict[str, Any]:
     samples: list[tuple[float, float]] = []
     done = threading.Event()
     th = threading.Thread(target=_sample, args=(sim, done, samples), daemon=True)
+    load = os.getloadavg()[0]
+    cpu0 = time.process_time()  # this thread only waits: the CPU time is the simulator's
     sim.start()
     th.start()
     decoded, z = result_q.get(timeout=600)
+    cpu = time.process_time() - cpu0
     samples.append((time.perf_counter(), sim.t_s))
     done.set()
     th.join()
     sim.stop()
     pilot.join(10)
-    return _summary("lockstep", samples, {"messages_out": sim.stats.messages_out,
+    return _summary("lockstep", samples, {"sim_cpu_ms_per_sim_s": round(cpu / sim.t_s * 1e3, 2),
+                                          "load_avg_1m": round(load, 2),
+                                          "messages_out": sim.stats.messages_out,
                                           "decoded_by_pilot": decoded,
                                           "final_z_m": round(float(z), 3)})
 

@@ -16,6 +16,7 @@ import contextlib
 import json
 import logging
 import math
+import os
 import signal
 import socket
 import subprocess
@@ -113,7 +114,8 @@ def start_sitl(
         "--gripper-link", str(workdir / "gripper"),
         "--duration", "86400",  # the daemon decides when the flight is over
         "-v",  # mode changes and status texts into sitl.log
-        "--result-json", str(workdir / "sitl-result.json"),  # grasp events, object poses
+        # grasp events and object poses at exit (SAV_SITL_RESULT_JSON names another file)
+        "--result-json", os.environ.get("SAV_SITL_RESULT_JSON", str(workdir / "sitl-result.json")),
     ]  # fmt: skip
     if fast:
         cmd.append("--lockstep")

@@ -117,6 +117,7 @@ class Daemon:
         self._watchdog_wall_s = -math.inf
         self._last_tick_s = -math.inf
         self._t0_s = 0.0
+        self._heartbeat_s = -math.inf
         self._shutdown = False
         self._gripper_applied_us: int | None = None
         self._gripper_failed_us: int | None = None
@@ -223,12 +224,14 @@ class Daemon:
         return sample is not None and now - sample.t_local_s <= _FRESH_S
 
     def _new(self, name: str, sample: Any) -> bool:
-        """True once per sample: has it arrived since the last tick?"""
+        """True once per sample: has it arrived since the last tick? Told by the source's
+        own time stamp (not by when it was read, which depends on reading order)."""
         if sample is None:
             return False
-        if self._last_samples.get(name) == sample.t_local_s:
+        stamp = sample.t_source_s if hasattr(sample, "t_source_s") else sample.t_fcu_s
+        if self._last_samples.get(name) == stamp:
             return False
-        self._last_samples[name] = sample.t_local_s
+        self._last_samples[name] = stamp
         return True
 
     def _inputs(self, now: float) -> tuple[MissionInputs, VehicleState | None, Measurement]:
@@ -374,6 +377,9 @@ class Daemon:
         apply_d = self.use_observer and out.observer_on and est is not None
         d_ned = est.d_ned if apply_d and est is not None else np.zeros(3)
         cmd, ref_sample = self._command(out, state, d_ned, now)
+        if self.options.fast and now - self._heartbeat_s >= 1.0:
+            self._heartbeat_s = now
+            self.fcu.send_heartbeat()
         if cmd is not None:
             self.fcu.send_attitude_target(int(now * 1e3), cmd.q_ned_frd, cmd.thrust_norm)
         elif self.options.fast:
@@ -487,6 +493,8 @@ class Daemon:
         self.fcu.mav.timesync_send(0, int(now * 1e9) if math.isfinite(now) else 0)
 
     async def _heartbeat_loop(self) -> None:
+        """1 Hz on the wall clock; in lock-step simulation the tick sends it instead, on
+        simulated time, so that what the simulator hears does not depend on the wall."""
         while True:
             with contextlib.suppress(Exception):
                 self.fcu.send_heartbeat()
@@ -529,10 +537,9 @@ class Daemon:
         self.fcu.open()
         self.mocap.open()
         await self.gripper.start()
-        tasks = [
-            asyncio.create_task(self._heartbeat_loop(), name="heartbeat"),
-            asyncio.create_task(self._log_loop(), name="log"),
-        ]
+        tasks = [asyncio.create_task(self._log_loop(), name="log")]
+        if not self.options.fast:
+            tasks.append(asyncio.create_task(self._heartbeat_loop(), name="heartbeat"))
         sim_t0 = math.nan
         try:
             await self._wait_heartbeat()

@@ -68,6 +68,7 @@ class BatteryModel:
 
     def __init__(self, params: BatteryParams) -> None:
         self._p = params
+        self._segment_hint = len(params.ocv_soc) - 1
         self._capacity_as = params.capacity_mah * 3.6
         self._remaining = params.initial_remaining
         self._current_a = params.idle_current_a
@@ -78,11 +79,18 @@ class BatteryModel:
         """Pack open-circuit voltage (V) at state of charge ``remaining`` (0..1)."""
         soc, ocv = self._p.ocv_soc, self._p.ocv_cell_v
         r = min(1.0, max(0.0, remaining))
-        for i in range(1, len(soc)):
-            if r <= soc[i]:
-                f = (r - soc[i - 1]) / (soc[i] - soc[i - 1])
-                return self._p.cells * (ocv[i - 1] + f * (ocv[i] - ocv[i - 1]))
-        return self._p.cells * ocv[-1]
+        i = self._segment_hint
+        # The charge moves slowly: try the last segment before searching (the first i
+        # with r <= soc[i] is the hint whenever soc[i - 1] < r <= soc[i]).
+        if not (soc[i - 1] < r <= soc[i]):
+            for i in range(1, len(soc)):
+                if r <= soc[i]:
+                    break
+            else:
+                return self._p.cells * ocv[-1]
+            self._segment_hint = i
+        f = (r - soc[i - 1]) / (soc[i] - soc[i - 1])
+        return self._p.cells * (ocv[i - 1] + f * (ocv[i] - ocv[i - 1]))
 
     def step(self, load_current_a: float, dt_s: float) -> None:
         """Draw ``load_current_a`` (A, motors only; the idle current is added) for ``dt_s``."""

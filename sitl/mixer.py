@@ -37,37 +37,55 @@ def mix_quad_x(
     at low thrust the torques are scaled down instead of raising the collective.
     Non-finite inputs count as zero.
     """
+    # Written out motor by motor with the mixing signs folded in (the flight controller
+    # calls this at 250 Hz and loops over small lists cost more than the arithmetic);
+    # every sum keeps the operand order of u_i = RP_SCALE * (ROLL_i r + PITCH_i p) + ...
     t = _clamp(thrust_norm, 0.0, 1.0)
     roll = _clamp(torque_norm_frd[0], -1.0, 1.0)
     pitch = _clamp(torque_norm_frd[1], -1.0, 1.0)
     yaw = _clamp(torque_norm_frd[2], -1.0, 1.0)
 
-    rp = [RP_SCALE * (ROLL_MIX[i] * roll + PITCH_MIX[i] * pitch) for i in range(4)]
-    span = max(rp) - min(rp)
+    rp0 = RP_SCALE * (-roll + pitch)
+    rp1 = RP_SCALE * (roll - pitch)
+    rp2 = RP_SCALE * (roll + pitch)
+    rp3 = RP_SCALE * (-roll - pitch)
+    span = _max4(rp0, rp1, rp2, rp3) - _min4(rp0, rp1, rp2, rp3)
     if span > 1.0:
-        rp = [v / span for v in rp]
-        span = 1.0
+        rp0, rp1, rp2, rp3 = rp0 / span, rp1 / span, rp2 / span, rp3 / span
 
-    yw = [YAW_MIX[i] * yaw for i in range(4)]
-    # Largest yaw fraction k for which the spread of rp + k*yw still fits in [0, 1].
+    # Largest yaw fraction k for which the spread of rp + k*yaw_mix still fits in [0, 1]:
+    # only pairs of rotors spinning opposite ways limit it (their yaw terms differ by
+    # 2 |yaw|); the others' terms cancel.
     k = 1.0
-    for i in range(4):
-        for j in range(4):
-            dy = yw[i] - yw[j]
-            if dy > 1e-12:
-                k = min(k, max(0.0, (1.0 - (rp[i] - rp[j])) / dy))
-    diff = [rp[i] + k * yw[i] for i in range(4)]
+    if yaw > 0.0:
+        dy = yaw - -yaw
+        if dy > 1e-12:
+            for up, down in ((rp0, rp2), (rp0, rp3), (rp1, rp2), (rp1, rp3)):
+                k = _fraction(k, up, down, dy)
+    elif yaw < 0.0:
+        dy = -yaw - yaw
+        if dy > 1e-12:
+            for up, down in ((rp2, rp0), (rp2, rp1), (rp3, rp0), (rp3, rp1)):
+                k = _fraction(k, up, down, dy)
+    ky = k * yaw
+    d0 = rp0 + ky
+    d1 = rp1 + ky
+    d2 = rp2 - ky
+    d3 = rp3 - ky
 
-    lo, hi = min(diff), max(diff)
+    lo, hi = _min4(d0, d1, d2, d3), _max4(d0, d1, d2, d3)
     if raise_thrust:
-        t = min(max(t, -lo), 1.0 - hi)
+        if -lo > t:
+            t = -lo
+        if 1.0 - hi < t:
+            t = 1.0 - hi
     else:
-        t = min(t, 1.0 - hi)
+        if 1.0 - hi < t:
+            t = 1.0 - hi
         if t + lo < 0.0:
             s = t / -lo if lo < 0.0 else 0.0
-            diff = [v * s for v in diff]
-    out = [_clamp(t + v, 0.0, 1.0) for v in diff]
-    return out[0], out[1], out[2], out[3]
+            d0, d1, d2, d3 = d0 * s, d1 * s, d2 * s, d3 * s
+    return _clamp01(t + d0), _clamp01(t + d1), _clamp01(t + d2), _clamp01(t + d3)
 
 
 def torque_of_motors(u: Sequence[float]) -> tuple[float, float, float, float]:
@@ -85,3 +103,35 @@ def _clamp(x: float, lo: float, hi: float) -> float:
     if not math.isfinite(x):
         return 0.0 if lo <= 0.0 <= hi else lo
     return lo if x < lo else hi if x > hi else x
+
+
+def _clamp01(x: float) -> float:
+    """A finite ``x`` limited to [0, 1]."""
+    return 0.0 if x < 0.0 else 1.0 if x > 1.0 else x
+
+
+def _fraction(k: float, up: float, down: float, dy: float) -> float:
+    """``k`` lowered to the yaw fraction that keeps rotors ``up`` and ``down`` (roll/pitch
+    parts, yaw terms apart by ``dy``) within a spread of 1."""
+    f = (1.0 - (up - down)) / dy
+    if not f > 0.0:  # max(0.0, f), keeping +0.0 for a tie as max() does
+        f = 0.0
+    return f if f < k else k
+
+
+def _min4(a: float, b: float, c: float, d: float) -> float:
+    """min() of four floats (the first of equal values, as min() returns)."""
+    if b < a:
+        a = b
+    if c < a:
+        a = c
+    return d if d < a else a
+
+
+def _max4(a: float, b: float, c: float, d: float) -> float:
+    """max() of four floats (the first of equal values, as max() returns)."""
+    if b > a:
+        a = b
+    if c > a:
+        a = c
+    return d if d > a else a

@@ -68,6 +68,7 @@ class ExternalWrench:
 
 
 _Deriv = Callable[..., tuple[float, ...]]
+_StateFloats = tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...], tuple[float, ...]]
 
 
 class Plant:
@@ -84,6 +85,7 @@ class Plant:
         self._veh = vehicle
         self._env = env
         self._terrain = Terrain(vehicle, env)
+        self._has_surfaces = bool(self._terrain.surfaces)
         self._wind_model = WindModel(env.wind, rng)
         self._wind = self._wind_model.wind_ned_m_s
         self._battery = BatteryModel(vehicle.battery)
@@ -97,6 +99,8 @@ class Plant:
         cx, cy, cz = vehicle.cog_offset_frd_m
         self._rotor_center_o = (-cx, -cy, vehicle.rotor_z_frd_m - cz)
         self._rotor_area_m2 = math.pi * vehicle.rotor_radius_m**2
+        # Momentum theory: induced power T^1.5 / sqrt(2 rho A) per rotor.
+        self._induced_k = 1.0 / math.sqrt(2.0 * env.air_density_kg_m3 * self._rotor_area_m2)
         v = vehicle
         self._ge_consts = (
             v.ground_effect, v.ground_effect_max_gain, 1.0 - 1.0 / v.ground_effect_max_gain,
@@ -128,6 +132,7 @@ class Plant:
         self._resting = False
         self._dirty = True
         self._state_cache: RigidBodyState | None = None
+        self._floats_cache: _StateFloats | None = None
 
     # ------------------------------------------------------------------ stepping
 
@@ -141,10 +146,15 @@ class Plant:
         if len(motor_cmd) != 4:
             raise ValueError(f"motor_cmd needs 4 values, got {len(motor_cmd)}")
         m0, m1, m2, m3 = motor_cmd
-        c0 = _clamp01(float(m0))
-        c1 = _clamp01(float(m1))
-        c2 = _clamp01(float(m2))
-        c3 = _clamp01(float(m3))
+        # _clamp01 inlined: four calls per step are a measurable share of an air step.
+        c0 = float(m0)
+        c0 = (1.0 if c0 > 1.0 else c0) if c0 > 0.0 else 0.0
+        c1 = float(m1)
+        c1 = (1.0 if c1 > 1.0 else c1) if c1 > 0.0 else 0.0
+        c2 = float(m2)
+        c2 = (1.0 if c2 > 1.0 else c2) if c2 > 0.0 else 0.0
+        c3 = float(m3)
+        c3 = (1.0 if c3 > 1.0 else c3) if c3 > 0.0 else 0.0
         n, h, aup, adn = self._sub
         h2 = 0.5 * h
         h6 = h / 6.0
@@ -154,7 +164,7 @@ class Plant:
         u0, u1, u2, u3 = self._u
         deriv = self._deriv
         terrain = self._terrain
-        has_surfaces = bool(terrain.surfaces)
+        has_surfaces = self._has_surfaces
         floor_z = terrain.floor_z_ned_m
         reach = self._contact_reach
         ge_on, ge_max, ge_lim, rr4, rcx, rcy, rcz = self._ge_consts
@@ -214,13 +224,13 @@ class Plant:
             contact = pz + reach > floor_z
 
             ax1, ay1, az1, qw1, qx1, qy1, qz1, wx1, wy1, wz1 = deriv(
-                px, py, pz, vx, vy, vz, qw, qx, qy, qz, wx, wy, wz,
+                pz, vx, vy, vz, qw, qx, qy, qz, wx, wy, wz,
                 efx, efy, fzb, tqx, tqy, tqz, wnx, wny, wnz, floor_z, contact)
             vx2 = vx + h2 * ax1
             vy2 = vy + h2 * ay1
             vz2 = vz + h2 * az1
             ax2, ay2, az2, qw2, qx2, qy2, qz2, wx2, wy2, wz2 = deriv(
-                px + h2 * vx, py + h2 * vy, pz + h2 * vz, vx2, vy2, vz2,
+                pz + h2 * vz, vx2, vy2, vz2,
                 qw + h2 * qw1, qx + h2 * qx1, qy + h2 * qy1, qz + h2 * qz1,
                 wx + h2 * wx1, wy + h2 * wy1, wz + h2 * wz1,
                 efx, efy, fzb, tqx, tqy, tqz, wnx, wny, wnz, floor_z, contact)
@@ -228,7 +238,7 @@ class Plant:
             vy3 = vy + h2 * ay2
             vz3 = vz + h2 * az2
             ax3, ay3, az3, qw3, qx3, qy3, qz3, wx3, wy3, wz3 = deriv(
-                px + h2 * vx2, py + h2 * vy2, pz + h2 * vz2, vx3, vy3, vz3,
+                pz + h2 * vz2, vx3, vy3, vz3,
                 qw + h2 * qw2, qx + h2 * qx2, qy + h2 * qy2, qz + h2 * qz2,
                 wx + h2 * wx2, wy + h2 * wy2, wz + h2 * wz2,
                 efx, efy, fzb, tqx, tqy, tqz, wnx, wny, wnz, floor_z, contact)
@@ -236,7 +246,7 @@ class Plant:
             vy4 = vy + h * ay3
             vz4 = vz + h * az3
             ax4, ay4, az4, qw4, qx4, qy4, qz4, wx4, wy4, wz4 = deriv(
-                px + h * vx3, py + h * vy3, pz + h * vz3, vx4, vy4, vz4,
+                pz + h * vz3, vx4, vy4, vz4,
                 qw + h * qw3, qx + h * qx3, qy + h * qy3, qz + h * qz3,
                 wx + h * wx3, wy + h * wy3, wz + h * wz3,
                 efx, efy, fzb, tqx, tqy, tqz, wnx, wny, wnz, floor_z, contact)
@@ -284,6 +294,7 @@ class Plant:
         self._resting = resting
         self._dirty = True
         self._state_cache = None
+        self._floats_cache = None
         self._battery_dt_s += dt_s
         if t >= self._battery_next_s:
             self._update_battery()
@@ -298,6 +309,7 @@ class Plant:
         self._resting = False
         self._dirty = True
         self._state_cache = None
+        self._floats_cache = None
 
     # ------------------------------------------------------------------ payloads
 
@@ -374,12 +386,22 @@ class Plant:
         """The truth at the body origin (the vehicle's own CoG); read-only arrays, the
         same object until the next change."""
         if self._state_cache is None:
-            p, v = self._origin_pv()
-            arrays = [np.array(x) for x in (p, v, self._q, self._w)]
+            arrays = [np.array(x) for x in self.state_floats]
             for a in arrays:
                 a.flags.writeable = False
             self._state_cache = RigidBodyState(*arrays)
         return self._state_cache
+
+    @property
+    def state_floats(self) -> _StateFloats:
+        """``state`` as plain floats, for callers that read it every control step (numpy
+        arrays of 3 values cost more to build and to index than the values):
+        (p_ned (3,) m NED, v_ned (3,) m/s NED, q_ned_frd (4,) w first, w_frd (3,) rad/s)."""
+        s = self._floats_cache
+        if s is None:
+            p, v = self._origin_pv()
+            s = self._floats_cache = (p, v, self._q, self._w)
+        return s
 
     @property
     def specific_force_frd(self) -> FloatArray:
@@ -388,6 +410,13 @@ class Plant:
         if self._dirty:
             self._refresh()
         return np.array(self._f_o)
+
+    @property
+    def specific_force_frd_floats(self) -> tuple[float, float, float]:
+        """``specific_force_frd`` as plain floats (3,), m/s^2, FRD."""
+        if self._dirty:
+            self._refresh()
+        return self._f_o
 
     @property
     def angular_accel_frd(self) -> FloatArray:
@@ -486,8 +515,8 @@ class Plant:
     def _set_voltage_factor(self) -> None:
         v = self._battery.voltage_v
         vf = (v / self._veh.thrust_ref_voltage_v) ** self._veh.thrust_voltage_exponent
-        t0, t1, t2, t3 = (t * vf for t in self._tmax_nominal)
-        self._tmax_now: tuple[float, float, float, float] = (t0, t1, t2, t3)
+        n0, n1, n2, n3 = self._tmax_nominal
+        self._tmax_now: tuple[float, float, float, float] = (n0 * vf, n1 * vf, n2 * vf, n3 * vf)
 
     def _update_battery(self) -> None:
         self._battery.step(self._motor_current_a(), self._battery_dt_s)
@@ -501,9 +530,12 @@ class Plant:
         return tuple(u * t * gain for u, t in zip(self._u, self._tmax_now, strict=True))
 
     def _motor_current_a(self) -> float:
-        # Momentum theory: induced power T^1.5 / sqrt(2 rho A) per rotor.
-        k = 1.0 / math.sqrt(2.0 * self._env.air_density_kg_m3 * self._rotor_area_m2)
-        power_w = sum(t * math.sqrt(t) for t in self._thrust if t > 0.0) * k
+        sqrt = math.sqrt
+        power_w = 0.0
+        for t in self._thrust:
+            if t > 0.0:
+                power_w += t * sqrt(t)
+        power_w *= self._induced_k
         power_w /= self._veh.propulsion_efficiency
         v = max(self._battery.voltage_v, 1.0)
         return power_w / v
@@ -541,10 +573,15 @@ class Plant:
         # Body origin relative to the CoM is -c.
         ox, oy, oz = -c0, -c1, -c2
         vbx, vby, vbz = wy * oz - wz * oy, wz * ox - wx * oz, wx * oy - wy * ox
-        p = tuple(self._p[i] + r[3 * i] * ox + r[3 * i + 1] * oy + r[3 * i + 2] * oz
-                  for i in range(3))
-        v = tuple(self._v[i] + r[3 * i] * vbx + r[3 * i + 1] * vby + r[3 * i + 2] * vbz
-                  for i in range(3))
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = r
+        px, py, pz = self._p
+        vx, vy, vz = self._v
+        p = (px + r00 * ox + r01 * oy + r02 * oz,
+             py + r10 * ox + r11 * oy + r12 * oz,
+             pz + r20 * ox + r21 * oy + r22 * oz)
+        v = (vx + r00 * vbx + r01 * vby + r02 * vbz,
+             vy + r10 * vbx + r11 * vby + r12 * vbz,
+             vz + r20 * vbx + r21 * vby + r22 * vbz)
         return p, v
 
     def _rebase(self, change: Callable[[], None]) -> None:
@@ -561,6 +598,7 @@ class Plant:
                         for i in range(3))
         self._dirty = True
         self._state_cache = None
+        self._floats_cache = None
 
     def _update_mass_properties(self) -> None:
         veh = self._veh
@@ -606,6 +644,7 @@ class Plant:
         self._resting = False
         self._dirty = True
         self._state_cache = None
+        self._floats_cache = None
 
     def _refresh(self) -> None:
         """Outputs that need one more evaluation: specific force, angular acceleration,
@@ -617,16 +656,18 @@ class Plant:
         c = self._c
         floor_z = self._terrain.z_ned_at(px - c[0], py - c[1])
         efx, efy, efz, etx, ety, etz = self._ext
-        fzb = efz
-        tq = [etx, ety, etz]
-        for arm, ti in zip(self._arms, self._thrust, strict=True):
-            fzb -= ti
-            for j in range(3):
-                tq[j] += arm[j] * ti
+        a0x, a0y, a0z, a1x, a1y, a1z, a2x, a2y, a2z, a3x, a3y, a3z = self._arms_flat
+        t0, t1, t2, t3 = self._thrust
+        # Subtracted rotor by rotor (step() sums the thrusts first): the order sets the
+        # last bit of the output.
+        fzb = efz - t0 - t1 - t2 - t3
+        tqx = etx + a0x * t0 + a1x * t1 + a2x * t2 + a3x * t3
+        tqy = ety + a0y * t0 + a1y * t1 + a2y * t2 + a3y * t3
+        tqz = etz + a0z * t0 + a1z * t1 + a2z * t2 + a3z * t3
         contact = pz + self._contact_reach > floor_z
         wnx, wny, wnz = self._wind
-        k = self._deriv(px, py, pz, vx, vy, vz, qw, qx, qy, qz, wx, wy, wz,
-                        efx, efy, fzb, tq[0], tq[1], tq[2], wnx, wny, wnz, floor_z, contact)
+        k = self._deriv(pz, vx, vy, vz, qw, qx, qy, qz, wx, wy, wz,
+                        efx, efy, fzb, tqx, tqy, tqz, wnx, wny, wnz, floor_z, contact)
         g = self._env.gravity_m_s2
         an, ae, ad = k[0], k[1], k[2] - g
         if self._resting:
@@ -670,7 +711,10 @@ def _make_deriv(
     contacts: tuple[tuple[float, float, float], ...],
 ) -> _Deriv:
     """The right-hand side for one set of mass properties, with every constant bound
-    as a local of the closure (attribute lookups would dominate the cost)."""
+    as a local of the closure (attribute lookups would dominate the cost).
+
+    It takes only the state the derivative depends on: the horizontal position does not
+    enter (the surface below is fixed for the step), so no RK4 stage computes it."""
     inv_m = 1.0 / mass_kg
     g = env.gravity_m_s2
     kdx, kdy, kdz = veh.drag_frd_n_s_m
@@ -681,8 +725,9 @@ def _make_deriv(
     k_n, c_n, mu, c_t = gp.stiffness_n_m, gp.damping_n_s_m, gp.friction_coeff, \
         gp.friction_damping_n_s_m
     pts = contacts
+    sqrt = math.sqrt
 
-    def deriv(px: float, py: float, pz: float, vx: float, vy: float, vz: float,
+    def deriv(pz: float, vx: float, vy: float, vz: float,
               qw: float, qx: float, qy: float, qz: float, wx: float, wy: float, wz: float,
               fbx0: float, fby0: float, fbz0: float, tqx: float, tqy: float, tqz: float,
               wnx: float, wny: float, wnz: float, floor_z: float, contact: bool,
@@ -737,10 +782,12 @@ def _make_deriv(
                 # an overdamped spring-damper then settles without crossing zero, so a
                 # drop does not bounce (clamping it to push-only makes contacts bouncy).
                 n = k_n * depth + c_n * cvz
-                vt = math.sqrt(cvx * cvx + cvy * cvy)
+                vt = sqrt(cvx * cvx + cvy * cvy)
                 fnx = fny = 0.0
                 if vt > 1e-9 and n > 0.0:
-                    ft = min(mu * n, c_t * vt) / vt
+                    ft = mu * n
+                    ft_visc = c_t * vt
+                    ft = (ft_visc if ft_visc < ft else ft) / vt  # min() without the call
                     fnx = -ft * cvx
                     fny = -ft * cvy
                 fnz = -n

@@ -29,6 +29,7 @@ All time stamps sent (time_boot_ms, time_usec, TIMESYNC) are sim time.
 from __future__ import annotations
 
 import contextlib
+import functools
 import logging
 import math
 import os
@@ -386,12 +387,11 @@ class Simulator:
 
     def _tick_pre(self) -> None:
         """At sim time t: mocap samples released now, then the FCU's messages due now."""
-        t = self.t_s
-        control = self._k % CONTROL_EVERY_TICKS == 0
-        if control or t + 1e-9 >= self._mocap_next_s:
-            # The truth is only built when someone needs it (it costs a few us).
-            self._truth = self.plant.state
+        t = self._k * PHYSICS_DT_S
         if t + 1e-9 >= self._mocap_next_s:
+            # The array form of the truth is only built for the mocap model (it costs a few
+            # us); the control step takes plain floats.
+            self._truth = self.plant.state
             self.mocap.observe(t, self._truth)
             self._mocap_next_s = (math.floor(t * self._mocap_rate + 1e-9) + 1) / self._mocap_rate
         for sample in self.mocap.pop_due(t):
@@ -400,29 +400,24 @@ class Simulator:
 
     def _tick_post(self) -> None:
         """The control step (if due at t) and one millisecond of physics."""
-        t = self.t_s
         plant = self.plant
-        fcu = self.fcu
         if self._k % CONTROL_EVERY_TICKS == 0:
-            truth = self._truth
-            f = plant.specific_force_frd
+            fcu = self.fcu
+            # The plant has not moved since _tick_pre: this is the truth at t.
+            p_ned, v_ned, q_ned_frd, w_frd = plant.state_floats
             bat = plant.battery
             fcu.battery_v = bat.voltage_v
             fcu.battery_a = bat.current_a
             fcu.battery_remaining = bat.remaining
             self._motor = fcu.control_step(
-                t, CONTROL_EVERY_TICKS * PHYSICS_DT_S,
-                (float(truth.p_ned[0]), float(truth.p_ned[1]), float(truth.p_ned[2])),
-                (float(truth.v_ned[0]), float(truth.v_ned[1]), float(truth.v_ned[2])),
-                (float(truth.q_ned_frd[0]), float(truth.q_ned_frd[1]),
-                 float(truth.q_ned_frd[2]), float(truth.q_ned_frd[3])),
-                (float(truth.w_frd[0]), float(truth.w_frd[1]), float(truth.w_frd[2])),
-                (float(f[0]), float(f[1]), float(f[2])),
+                self._k * PHYSICS_DT_S, CONTROL_EVERY_TICKS * PHYSICS_DT_S,
+                p_ned, v_ned, q_ned_frd, w_frd,  # type: ignore[arg-type]
+                plant.specific_force_frd_floats,
             )
             self._log_changes()
         plant.step(self._motor, PHYSICS_DT_S)
         self._k += 1
-        t = self.t_s
+        t = self._k * PHYSICS_DT_S
         self.payloads.apply(plant, t)
         if self._has_objects:
             pressure = self.gripper.model.pressure_kpa if self.gripper is not None else 0.0
@@ -446,19 +441,24 @@ class Simulator:
 
     def _flush(self, streams: bool) -> None:
         """Send what the flight controller has to say now (replies; streams if asked)."""
-        out = self.face.poll(self.t_s, streams=streams)
+        out = self.face.poll(self._k * PHYSICS_DT_S, streams=streams)
+        if not out:
+            return
         links = self._links
+        stats = self.stats
+        info = log.isEnabledFor(logging.INFO)
         for idx, msg in out:
-            if log.isEnabledFor(logging.INFO) and msg.get_type() == "STATUSTEXT" and idx == 0:
+            if info and idx == 0 and msg.get_type() == "STATUSTEXT":
                 log.info("t=%.3f STATUSTEXT %s", self.t_s, msg.text)
             link = links[idx]
-            if link.peer is None:
+            peer = link.peer
+            if peer is None:
                 continue
             try:
-                link.sock.sendto(link.encode(msg), link.peer)
-                self.stats.messages_out += 1
+                link.sock.sendto(link.encode(msg), peer)
+                stats.messages_out += 1
             except OSError:
-                self.stats.send_errors += 1
+                stats.send_errors += 1
 
     def _beacon(self) -> None:
         """Send a heartbeat of the current sim time on every link that has a peer."""
@@ -476,28 +476,40 @@ class Simulator:
             return
         mp = self.mocap.params
         nan = math.nan
-        q = [float(x) for x in s.q_ned_frd]
-        x, y, z = (float(v) for v in s.p_ned)
-        cov = [0.0] * 21
-        cov[0] = cov[6] = cov[11] = mp.pos_noise_std_m ** 2
-        cov[15] = cov[18] = cov[20] = mp.att_noise_std_rad ** 2
+        q = s.q_ned_frd.tolist()
+        x, y, z = s.p_ned.tolist()
+        cov, vel_cov = self._mocap_covariances(mp.pos_noise_std_m, mp.att_noise_std_rad)
         t_us = round(s.t_sample_s * 1e6)
         msgs = (
             mav.MAVLink_att_pos_mocap_message(t_us, q, x, y, z, cov),
             mav.MAVLink_odometry_message(
                 t_us, mav.MAV_FRAME_LOCAL_NED, mav.MAV_FRAME_BODY_FRD, x, y, z, q,
-                nan, nan, nan, nan, nan, nan, cov, [nan] + [0.0] * 20, 0,
+                nan, nan, nan, nan, nan, nan, cov, vel_cov, 0,
                 mav.MAV_ESTIMATOR_TYPE_MOCAP, 100,
             ),
         )
+        enc = self._mocap_enc
+        sock = self._mocap_sock
+        stats = self.stats
         for m in msgs:
-            b = m.pack(self._mocap_enc)
-            self._mocap_enc.seq = (self._mocap_enc.seq + 1) % 256
+            b = m.pack(enc)
+            enc.seq = (enc.seq + 1) % 256
             try:
-                self._mocap_sock.sendto(bytes(b), target)
-                self.stats.mocap_out += 1
+                sock.sendto(b, target)
+                stats.mocap_out += 1
             except OSError:
-                self.stats.send_errors += 1
+                stats.send_errors += 1
+
+    @staticmethod
+    @functools.lru_cache(maxsize=4)
+    def _mocap_covariances(pos_std_m: float, att_std_rad: float
+                           ) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """Pose covariance (21, upper triangle of 6x6; m^2, rad^2) and the ODOMETRY velocity
+        covariance (unknown); built once, they are the same for every sample."""
+        cov = [0.0] * 21
+        cov[0] = cov[6] = cov[11] = pos_std_m ** 2
+        cov[15] = cov[18] = cov[20] = att_std_rad ** 2
+        return tuple(cov), (math.nan,) + (0.0,) * 20
 
     # -- receiving ----------------------------------------------------------------------
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from sitl.px4.fmath import Quat, Vec3, clamp, q_between, q_canonical, q_conj, q_dcm_z, q_mul
+from sitl.px4.fmath import Quat, Vec3, clamp, q_between, q_conj_mul, q_dcm_z, q_mul
 from sitl.px4.params import ParamTable
 
 
@@ -88,24 +88,27 @@ class AttitudeControl:
         """
         q = q_ned_frd
         qd = q_sp_ned_frd
-        e_z = q_dcm_z(q)
-        e_z_d = q_dcm_z(qd)
-        qd_red = q_between(e_z, e_z_d)
+        qd_red = q_between(q_dcm_z(q), q_dcm_z(qd))
         if abs(qd_red[1]) > 1.0 - 1e-5 or abs(qd_red[2]) > 1.0 - 1e-5:
             # Thrust axes exactly opposite: the reduced attitude is undefined, use the full one.
             qd_red = qd
         else:
             qd_red = q_mul(qd_red, q)
-        q_mix = q_canonical(q_mul(q_conj(qd_red), qd))
-        mw = clamp(q_mix[0], -1.0, 1.0)
-        mz = clamp(q_mix[3], -1.0, 1.0)
+        # The yaw part left between the reduced and the full setpoint, with w >= 0.
+        mix_w, _, _, mix_z = q_conj_mul(qd_red, qd)
+        if mix_w < 0.0:
+            mix_w, mix_z = -mix_w, -mix_z
+        mw = clamp(mix_w, -1.0, 1.0)
+        mz = clamp(mix_z, -1.0, 1.0)
         yw = self._yaw_w
         qd = q_mul(qd_red, (math.cos(yw * math.acos(mw)), 0.0, 0.0, math.sin(yw * math.asin(mz))))
-        qe = q_canonical(q_mul(q_conj(q), qd))
-        k = self._k
-        r0 = 2.0 * qe[1] * k[0]
-        r1 = 2.0 * qe[2] * k[1]
-        r2 = 2.0 * qe[3] * k[2]
+        err_w, err_x, err_y, err_z = q_conj_mul(q, qd)
+        if err_w < 0.0:
+            err_x, err_y, err_z = -err_x, -err_y, -err_z
+        k_roll, k_pitch, k_yaw = self._k
+        r0 = 2.0 * err_x * k_roll
+        r1 = 2.0 * err_y * k_pitch
+        r2 = 2.0 * err_z * k_yaw
         if yaw_rate_ff_rad_s == yaw_rate_ff_rad_s and yaw_rate_ff_rad_s != 0.0:
             # World z axis in body coordinates: third row of R(q).
             w, x, y, z = q
@@ -113,8 +116,10 @@ class AttitudeControl:
             r0 += zb[0] * yaw_rate_ff_rad_s
             r1 += zb[1] * yaw_rate_ff_rad_s
             r2 += zb[2] * yaw_rate_ff_rad_s
-        lim = self._lim
-        return (clamp(r0, -lim[0], lim[0]), clamp(r1, -lim[1], lim[1]), clamp(r2, -lim[2], lim[2]))
+        l0, l1, l2 = self._lim
+        return (-l0 if r0 < -l0 else l0 if r0 > l0 else r0,
+                -l1 if r1 < -l1 else l1 if r1 > l1 else r1,
+                -l2 if r2 < -l2 else l2 if r2 > l2 else r2)
 
 
 class RateControl:
@@ -148,23 +153,45 @@ class RateControl:
         if g.dterm_cutoff_hz > 0.0 and dt_s > 0.0:
             rc = 1.0 / (2.0 * math.pi * g.dterm_cutoff_hz)
             alpha = dt_s / (rc + dt_s)
-        out = [0.0, 0.0, 0.0]
         wp = self._w_prev
-        for i in range(3):
-            raw_acc = (w_frd[i] - wp[i]) / dt_s if dt_s > 0.0 else 0.0
-            self._acc[i] += alpha * (raw_acc - self._acc[i])
-            err = w_sp_frd[i] - w_frd[i]
-            u = g.p[i] * err + self._int[i] - g.d[i] * self._acc[i]
-            out[i] = clamp(u, -1.0, 1.0)
-            if not landed and dt_s > 0.0:
-                # Integrate less when the error is large (PX4: zero at 400 deg/s).
-                f = err / math.radians(400.0)
-                f = max(0.0, 1.0 - f * f)
-                new = self._int[i] + f * g.i[i] * err * dt_s
-                lim = g.int_limit[i]
-                if math.isfinite(new):
-                    self._int[i] = clamp(new, -lim, lim)
+        acc = self._acc
+        integ = self._int
+        integrate = not landed and dt_s > 0.0
+        kp, ki, kd, lim = g.p, g.i, g.d, g.int_limit
+        u0, acc[0], integ[0] = _pid_axis(w_sp_frd[0], w_frd[0], wp[0], acc[0], integ[0], kp[0],
+                                         ki[0], kd[0], lim[0], alpha, dt_s, integrate)
+        u1, acc[1], integ[1] = _pid_axis(w_sp_frd[1], w_frd[1], wp[1], acc[1], integ[1], kp[1],
+                                         ki[1], kd[1], lim[1], alpha, dt_s, integrate)
+        u2, acc[2], integ[2] = _pid_axis(w_sp_frd[2], w_frd[2], wp[2], acc[2], integ[2], kp[2],
+                                         ki[2], kd[2], lim[2], alpha, dt_s, integrate)
         self._w_prev = w_frd
         if landed:
             self.reset_integral()
-        return (out[0], out[1], out[2])
+        return (u0, u1, u2)
+
+
+_I_ZERO_ERR_RAD_S = math.radians(400.0)
+"""Rate error at which PX4's integrator stops integrating."""
+
+
+def _pid_axis(
+    w_sp: float, w: float, w_prev: float, acc: float, integ: float, kp: float, ki: float,
+    kd: float, int_lim: float, alpha: float, dt_s: float, integrate: bool,
+) -> tuple[float, float, float]:
+    """One axis of the rate PID: (torque in [-1, 1], new filtered angular acceleration,
+    new integrator); rates rad/s, acceleration rad/s^2, dt_s s."""
+    raw_acc = (w - w_prev) / dt_s if dt_s > 0.0 else 0.0
+    acc += alpha * (raw_acc - acc)
+    err = w_sp - w
+    u = kp * err + integ - kd * acc
+    u = -1.0 if u < -1.0 else 1.0 if u > 1.0 else u
+    if integrate:
+        # Integrate less when the error is large (PX4: zero at 400 deg/s).
+        f = err / _I_ZERO_ERR_RAD_S
+        f = 1.0 - f * f
+        if not f > 0.0:  # max(0.0, f)
+            f = 0.0
+        new = integ + f * ki * err * dt_s
+        if math.isfinite(new):
+            integ = -int_lim if new < -int_lim else int_lim if new > int_lim else new
+    return u, acc, integ

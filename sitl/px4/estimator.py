@@ -64,8 +64,10 @@ class VisionSample:
     v_ned: Vec3 | None
 
 
-def _gm_step(x: float, a: float, sigma: float, n: float) -> float:
-    return a * x + sigma * math.sqrt(max(0.0, 1.0 - a * a)) * n
+def _gm_gain(a: float, sigma: float) -> float:
+    """Gain of the driving noise of a first-order Gauss-Markov step with decay ``a`` and
+    stationary standard deviation ``sigma``: x <- a x + gain n, n ~ N(0, 1)."""
+    return sigma * math.sqrt(max(0.0, 1.0 - a * a))
 
 
 class Estimator:
@@ -102,6 +104,9 @@ class Estimator:
         self.ev_samples = 0
         self._dt_cached = -1.0
         self._a = (1.0, 1.0, 1.0, 1.0)
+        self._gm_noise = (0.0, 0.0, 0.0, 0.0)
+        self._normals: list[float] = []
+        self._i_normal = 0
         self._ev_touched = False
         self.p_ned: Vec3 = (0.0, 0.0, 0.0)
         self.v_ned: Vec3 = (0.0, 0.0, 0.0)
@@ -133,9 +138,9 @@ class Estimator:
         """Whether vision is being fused for (horizontal pos, vertical pos, velocity, yaw)."""
         t = self._t
         to = self.config.ev_timeout_s
-        return tuple(  # type: ignore[return-value]
-            last is not None and t - last <= to for last in self._ev_last
-        )
+        xy, z, vel, yaw = self._ev_last
+        return (xy is not None and t - xy <= to, z is not None and t - z <= to,
+                vel is not None and t - vel <= to, yaw is not None and t - yaw <= to)
 
     def update(
         self,
@@ -150,31 +155,36 @@ class Estimator:
         """Advance the estimate to ``t_s`` given the truth and the newest IMU sample."""
         c = self.config
         self._t = t_s
-        n = self._rng.standard_normal(9).tolist()
+        n = self._next_normals()
         if dt_s != self._dt_cached:
             # Decay factors depend on dt only; the control period rarely changes.
             self._dt_cached = dt_s
             self._a = (math.exp(-dt_s / c.xy_tau_s), math.exp(-dt_s / c.z_tau_s),
                        math.exp(-dt_s / c.att_tau_s), math.exp(-dt_s / c.z_boot_tau_s))
+            a_xy, a_z, a_att, _ = self._a
+            # Driving-noise gains of the Gauss-Markov steps (see _gm_gain).
+            self._gm_noise = (_gm_gain(a_xy, c.xy_sigma_m), _gm_gain(a_z, c.z_sigma_m),
+                              _gm_gain(a_att, c.tilt_sigma_rad), _gm_gain(a_att, c.yaw_sigma_rad))
         a_xy, a_z, a_att, a_boot = self._a
+        g_xy, g_z, g_tilt, g_yaw = self._gm_noise
         fusing = self.ev_fusing
         e_p = self._e_p
         if not fusing[0]:
             if self._gps:
-                e_p[0] = _gm_step(e_p[0], a_xy, c.xy_sigma_m, n[0])
-                e_p[1] = _gm_step(e_p[1], a_xy, c.xy_sigma_m, n[1])
+                e_p[0] = a_xy * e_p[0] + g_xy * n[0]
+                e_p[1] = a_xy * e_p[1] + g_xy * n[1]
             else:
                 walk = c.xy_walk_unaided_m_sqrt_s * math.sqrt(dt_s)
                 e_p[0] += walk * n[0]
                 e_p[1] += walk * n[1]
         if not (fusing[1] and self._hgt_ref == 3):
-            e_p[2] = _gm_step(e_p[2], a_z, c.z_sigma_m, n[2])
+            e_p[2] = a_z * e_p[2] + g_z * n[2]
         self._e_z_boot *= a_boot
         att = self._e_att
-        att[0] = _gm_step(att[0], a_att, c.tilt_sigma_rad, n[3])
-        att[1] = _gm_step(att[1], a_att, c.tilt_sigma_rad, n[4])
+        att[0] = a_att * att[0] + g_tilt * n[3]
+        att[1] = a_att * att[1] + g_tilt * n[4]
         if not fusing[3]:
-            att[2] = _gm_step(att[2], a_att, c.yaw_sigma_rad, n[5])
+            att[2] = a_att * att[2] + g_yaw * n[5]
         if not fusing[2]:
             self._e_v = [0.0, 0.0, 0.0]
 
@@ -216,6 +226,20 @@ class Estimator:
         self.z_valid = ready and (self._baro or self._gps or fusing[1])
         self.v_xy_valid = self.xy_valid or (ready and fusing[2])
         self.v_z_valid = self.z_valid
+
+    _NORMAL_BLOCK = 9 * 64
+    """Normals drawn at once, a whole number of updates' worth (9 each): one draw of
+    9 x 64 gives the same numbers in the same order as 64 draws of 9, for a fraction of
+    the cost of a Generator call per update."""
+
+    def _next_normals(self) -> list[float]:
+        """The next 9 standard normals of this estimator's generator."""
+        i = self._i_normal
+        if i >= len(self._normals):
+            self._normals = self._rng.standard_normal(self._NORMAL_BLOCK).tolist()
+            i = 0
+        self._i_normal = i + 9
+        return self._normals[i:i + 9]
 
     def _fuse(self, s: VisionSample, p_true: Vec3, v_true: Vec3, q_true: Quat) -> None:
         ctrl = self._ev_ctrl

@@ -304,16 +304,10 @@ class MavlinkFace:
     def _odometry(self, t_s: float) -> Message:
         e = self.fcu.estimator
         p, v, q, w = e.p_ned, e.v_ned, e.q_ned_frd, e.w_frd
-        nan = math.nan
-        pose = [nan] * 21
-        pose[0] = pose[6] = pose[11] = 0.0025
-        pose[15] = pose[18] = 1e-4
-        pose[20] = 4e-4
-        vel = [nan] * 21
-        vel[0] = vel[6] = vel[11] = 1e-4
         return mav.MAVLink_odometry_message(
             _us(t_s), mav.MAV_FRAME_LOCAL_NED, mav.MAV_FRAME_LOCAL_NED, p[0], p[1], p[2],
-            list(q), v[0], v[1], v[2], w[0], w[1], w[2], pose, vel, e.reset_counter,
+            list(q), v[0], v[1], v[2], w[0], w[1], w[2], _ODOM_POSE_COV, _ODOM_VEL_COV,
+            e.reset_counter,
             mav.MAV_ESTIMATOR_TYPE_AUTOPILOT, 100 if e.xy_valid else 0,
         )
 
@@ -579,6 +573,22 @@ class MavlinkFace:
         self.fcu.apply_params()
         # PX4 announces a changed parameter on every link.
         self._broadcast(self._param_value(name))
+
+
+def _odometry_covariances() -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """ODOMETRY's pose (m^2, rad^2) and velocity ((m/s)^2) covariances, upper triangles of
+    6x6 (NaN: not estimated); constant, so built once."""
+    nan = math.nan
+    pose = [nan] * 21
+    pose[0] = pose[6] = pose[11] = 0.0025
+    pose[15] = pose[18] = 1e-4
+    pose[20] = 4e-4
+    vel = [nan] * 21
+    vel[0] = vel[6] = vel[11] = 1e-4
+    return tuple(pose), tuple(vel)
+
+
+_ODOM_POSE_COV, _ODOM_VEL_COV = _odometry_covariances()
 
 
 def _param_name(raw: bytes | str) -> str:

@@ -9,6 +9,7 @@ commands. Time is an argument; nothing here touches a clock or a socket.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -138,12 +139,12 @@ class Px4Fcu:
     def health(self) -> Health:
         """What the estimate allows now."""
         e = self.estimator
-        return Health(
-            attitude_valid=e.attitude_valid,
-            local_position_valid=e.xy_valid and e.z_valid,
-            local_altitude_valid=e.z_valid,
-            estimator_ready=self.t_s >= e.config.position_ready_s and e.z_valid,
-        )
+        return _HEALTH[
+            e.attitude_valid,
+            e.xy_valid and e.z_valid,
+            e.z_valid,
+            self.t_s >= e.config.position_ready_s and e.z_valid,
+        ]
 
     @property
     def land_state(self) -> LandState:
@@ -315,11 +316,8 @@ class Px4Fcu:
     def local_to_global(self, p_ned: Vec3) -> tuple[float, float, float]:
         """(lat deg, lon deg, alt m AMSL) of a local position (flat earth at the origin)."""
         c = self.config
-        r_earth = 6378137.0
-        lat = c.home_lat_deg + math.degrees(p_ned[0] / r_earth)
-        lon = c.home_lon_deg + math.degrees(
-            p_ned[1] / (r_earth * math.cos(math.radians(c.home_lat_deg)))
-        )
+        lat = c.home_lat_deg + math.degrees(p_ned[0] / _R_EARTH_M)
+        lon = c.home_lon_deg + math.degrees(p_ned[1] / _parallel_radius_m(c.home_lat_deg))
         return lat, lon, c.home_alt_m - p_ned[2]
 
     def _enter(self, nav: NavState) -> None:
@@ -415,6 +413,27 @@ class Px4Fcu:
     def imu(self) -> ImuSample:
         """The newest IMU sample."""
         return self.sensors.last_imu
+
+
+_R_EARTH_M = 6378137.0
+"""Equatorial radius of the WGS-84 ellipsoid, m (the flat-earth projection's scale)."""
+
+
+@functools.lru_cache(maxsize=8)
+def _parallel_radius_m(lat_deg: float) -> float:
+    """Radius of the circle of latitude ``lat_deg`` (deg), m; one home, asked at 55 Hz."""
+    return _R_EARTH_M * math.cos(math.radians(lat_deg))
+
+
+_HEALTH = {
+    (att, pos, alt, ready): Health(
+        attitude_valid=att, local_position_valid=pos, local_altitude_valid=alt,
+        estimator_ready=ready,
+    )
+    for att in (False, True) for pos in (False, True) for alt in (False, True)
+    for ready in (False, True)
+}
+"""Every possible health, built once: it is asked for at the control rate."""
 
 
 def _finite_or_zero(x: float) -> float:

@@ -28,6 +28,19 @@ def q_mul(a: Quat, b: Quat) -> Quat:
     )
 
 
+def q_conj_mul(a: Quat, b: Quat) -> Quat:
+    """``conj(a) * b`` (the rotation from ``a`` to ``b`` for unit quaternions): the same
+    floats as ``q_mul(q_conj(a), b)``, the negations folded into the signs."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (
+        aw * bw + ax * bx + ay * by + az * bz,
+        aw * bx - ax * bw - ay * bz + az * by,
+        aw * by + ax * bz - ay * bw - az * bx,
+        aw * bz - ax * by + ay * bx - az * bw,
+    )
+
+
 def q_conj(q: Quat) -> Quat:
     """Conjugate (inverse of a unit quaternion)."""
     return (q[0], -q[1], -q[2], -q[3])

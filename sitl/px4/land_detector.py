@@ -61,7 +61,9 @@ class LandDetector:
     def __init__(self, params: LandDetectorParams | None = None) -> None:
         self.params = params or LandDetectorParams()
         self._since: list[float | None] = [None, None, None]
-        self._state = LandState(True, True, True)
+        self._state = _LAND_STATES[True, True, True]
+        self._limits_of: LandDetectorParams | None = None
+        self._limits = (0.0, 0.0, 0.0, 0.0, 0.0)
 
     @property
     def state(self) -> LandState:
@@ -71,7 +73,7 @@ class LandDetector:
     def reset_landed(self, t_s: float) -> None:
         """Start in the landed state (on arming, like PX4's detector after disarmed)."""
         self._since = [-math.inf, -math.inf, -math.inf]
-        self._state = LandState(True, True, True)
+        self._state = _LAND_STATES[True, True, True]
 
     def update(
         self,
@@ -87,28 +89,58 @@ class LandDetector:
         if not armed:
             self.reset_landed(t_s)
             return self._state
-        max_climb = min(0.9 * max(p.land_speed, 0.1) * 0.5, p.z_vel_max)
+        if p is not self._limits_of:
+            self._set_limits(p)
+        max_climb, low_thr_max, minimal_ctl, minimal_man, trig = self._limits
         vertical = abs(v_ned[2]) > max_climb
         horizontal = math.hypot(v_ned[0], v_ned[1]) > p.xy_vel_max
-        low_thr = thrust_norm <= p.thr_min + (p.thr_hover - p.thr_min) * 0.3
+        low_thr = thrust_norm <= low_thr_max
         contact = low_thr and not vertical and not horizontal
-        if climb_rate_controlled:
-            minimal = thrust_norm <= p.thr_min + (p.thr_hover - p.thr_min) * 0.1
-        else:
-            minimal = thrust_norm <= p.man_thr_min + 0.01
+        minimal = thrust_norm <= (minimal_ctl if climb_rate_controlled else minimal_man)
         rot = math.sqrt(w_frd[0] ** 2 + w_frd[1] ** 2 + w_frd[2] ** 2)
         maybe = minimal and rot < p.rot_max_rad_s
 
-        raw = (contact, maybe, True)
-        confirmed = [False, False, False]
-        for i in range(3):
-            if not raw[i] or (i > 0 and not confirmed[i - 1]):
-                self._since[i] = None
-                continue
-            since = self._since[i]
-            if since is None:
-                since = t_s
-                self._since[i] = since
-            confirmed[i] = t_s - since >= p.trig_time_s - 1e-9
-        self._state = LandState(confirmed[2], confirmed[1], confirmed[0])
+        # Each stage needs its condition and the previous stage confirmed; it confirms once
+        # both have held for the trigger time.
+        since = self._since
+        c0 = c1 = c2 = False
+        if contact:
+            c0 = self._held(0, t_s, trig)
+        else:
+            since[0] = None
+        if maybe and c0:
+            c1 = self._held(1, t_s, trig)
+        else:
+            since[1] = None
+        if c1:
+            c2 = self._held(2, t_s, trig)
+        else:
+            since[2] = None
+        self._state = _LAND_STATES[c2, c1, c0]
         return self._state
+
+    def _held(self, stage: int, t_s: float, trig_s: float) -> bool:
+        """Whether the condition of ``stage``, true now, has held for ``trig_s`` (s)."""
+        since = self._since[stage]
+        if since is None:
+            since = t_s
+            self._since[stage] = since
+        return t_s - since >= trig_s
+
+    def _set_limits(self, p: LandDetectorParams) -> None:
+        """Thresholds that depend on the parameters only (computed once per set)."""
+        self._limits_of = p
+        self._limits = (
+            min(0.9 * max(p.land_speed, 0.1) * 0.5, p.z_vel_max),
+            p.thr_min + (p.thr_hover - p.thr_min) * 0.3,
+            p.thr_min + (p.thr_hover - p.thr_min) * 0.1,
+            p.man_thr_min + 0.01,
+            p.trig_time_s - 1e-9,
+        )
+
+
+_LAND_STATES = {
+    (landed, maybe, contact): LandState(landed, maybe, contact)
+    for landed in (False, True) for maybe in (False, True) for contact in (False, True)
+}
+"""The eight possible outputs, built once (the detector runs at the control rate)."""

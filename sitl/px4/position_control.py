@@ -88,59 +88,68 @@ class PositionControl:
         self, p_ned: Vec3, v_ned: Vec3, sp: PositionSetpoint, dt_s: float
     ) -> tuple[Quat, float]:
         """Attitude setpoint (q_ned_frd) and collective thrust in [0, 1]."""
+        # Axis by axis in plain locals (this runs at the control rate; indexing small
+        # lists cost more than the arithmetic), every expression in its original order.
         g = self.gains
-        vel_sp = [0.0, 0.0, 0.0]
-        for i in range(3):
-            ps = sp.p_ned[i]
-            ff = sp.v_ned[i]
-            if ps == ps:
-                k = g.xy_p if i < 2 else g.z_p
-                vel_sp[i] = k * (ps - p_ned[i]) + ff
-            else:
-                vel_sp[i] = ff
-        vxy = math.hypot(vel_sp[0], vel_sp[1])
+        psx, psy, psz = sp.p_ned
+        ffx, ffy, ffz = sp.v_ned
+        vx, vy, vz = v_ned
+        # Velocity setpoint: P on position where one is given (NaN: the feed-forward).
+        vsx = g.xy_p * (psx - p_ned[0]) + ffx if psx == psx else ffx
+        vsy = g.xy_p * (psy - p_ned[1]) + ffy if psy == psy else ffy
+        vsz = g.z_p * (psz - p_ned[2]) + ffz if psz == psz else ffz
+        vxy = math.hypot(vsx, vsy)
         if vxy > g.xy_vel_max:
             s = g.xy_vel_max / vxy
-            vel_sp[0] *= s
-            vel_sp[1] *= s
-        vel_sp[2] = clamp(vel_sp[2], -g.z_vel_max_up, g.z_vel_max_dn)
+            vsx *= s
+            vsy *= s
+        vsz = clamp(vsz, -g.z_vel_max_up, g.z_vel_max_dn)
 
-        if self._v_prev is None or dt_s <= 0.0:
-            self._v_prev = v_ned
-        for i in range(3):
-            raw = (v_ned[i] - self._v_prev[i]) / dt_s if dt_s > 0.0 else 0.0
-            self._v_dot[i] += 0.2 * (raw - self._v_dot[i])
+        v_prev = self._v_prev
+        if v_prev is None or dt_s <= 0.0:
+            v_prev = v_ned
+        v_dot = self._v_dot
+        if dt_s > 0.0:
+            v_dot[0] += 0.2 * ((vx - v_prev[0]) / dt_s - v_dot[0])
+            v_dot[1] += 0.2 * ((vy - v_prev[1]) / dt_s - v_dot[1])
+            v_dot[2] += 0.2 * ((vz - v_prev[2]) / dt_s - v_dot[2])
+        else:
+            v_dot[0] += 0.2 * (0.0 - v_dot[0])
+            v_dot[1] += 0.2 * (0.0 - v_dot[1])
+            v_dot[2] += 0.2 * (0.0 - v_dot[2])
         self._v_prev = v_ned
 
-        err = [vel_sp[i] - v_ned[i] for i in range(3)]
-        acc = [
-            g.xy_vel_p * err[0] + self._vel_int[0] - g.xy_vel_d * self._v_dot[0],
-            g.xy_vel_p * err[1] + self._vel_int[1] - g.xy_vel_d * self._v_dot[1],
-            g.z_vel_p * err[2] + self._vel_int[2] - g.z_vel_d * self._v_dot[2],
-        ]
+        ex, ey, ez = vsx - vx, vsy - vy, vsz - vz
+        vel_int = self._vel_int
+        acc_x = g.xy_vel_p * ex + vel_int[0] - g.xy_vel_d * v_dot[0]
+        acc_y = g.xy_vel_p * ey + vel_int[1] - g.xy_vel_d * v_dot[1]
+        acc_z = g.z_vel_p * ez + vel_int[2] - g.z_vel_d * v_dot[2]
 
         # Thrust direction from the horizontal demand, with standard gravity on z.
-        bz = (-acc[0], -acc[1], _G)
-        n = math.sqrt(bz[0] ** 2 + bz[1] ** 2 + bz[2] ** 2)
-        bz = (bz[0] / n, bz[1] / n, bz[2] / n)
-        tilt = math.acos(clamp(bz[2], -1.0, 1.0))
+        bx, by, bz = -acc_x, -acc_y, _G
+        n = math.sqrt(bx ** 2 + by ** 2 + bz ** 2)
+        bx, by, bz = bx / n, by / n, bz / n
+        tilt = math.acos(clamp(bz, -1.0, 1.0))
         if tilt > g.tilt_max_rad:
-            h = math.hypot(bz[0], bz[1])
+            h = math.hypot(bx, by)
             s = math.sin(g.tilt_max_rad) / h
-            bz = (bz[0] * s, bz[1] * s, math.cos(g.tilt_max_rad))
+            bx, by, bz = bx * s, by * s, math.cos(g.tilt_max_rad)
         hover = g.hover_thrust
-        collective = acc[2] * (hover / _G) - hover  # NED z of the thrust, negative = up
-        collective /= max(bz[2], 1e-3)
-        collective = min(collective, -g.thr_min)
-        thr = (bz[0] * collective, bz[1] * collective, bz[2] * collective)
+        collective = acc_z * (hover / _G) - hover  # NED z of the thrust, negative = up
+        collective /= 1e-3 if bz < 1e-3 else bz  # max(bz, 1e-3), a NaN passing as in max()
+        if -g.thr_min < collective:
+            collective = -g.thr_min
+        thr = (bx * collective, by * collective, bz * collective)
         # Anti-windup on z: stop integrating into a saturated thrust.
-        if (thr[2] >= -g.thr_min and err[2] >= 0.0) or (thr[2] <= -g.thr_max and err[2] <= 0.0):
-            err[2] = 0.0
-        thr_mag = min(math.sqrt(thr[0] ** 2 + thr[1] ** 2 + thr[2] ** 2), g.thr_max)
+        if (thr[2] >= -g.thr_min and ez >= 0.0) or (thr[2] <= -g.thr_max and ez <= 0.0):
+            ez = 0.0
+        thr_mag = math.sqrt(thr[0] ** 2 + thr[1] ** 2 + thr[2] ** 2)
+        if g.thr_max < thr_mag:
+            thr_mag = g.thr_max
         if dt_s > 0.0:
-            self._vel_int[0] = clamp(self._vel_int[0] + g.xy_vel_i * err[0] * dt_s, -_G, _G)
-            self._vel_int[1] = clamp(self._vel_int[1] + g.xy_vel_i * err[1] * dt_s, -_G, _G)
-            self._vel_int[2] = clamp(self._vel_int[2] + g.z_vel_i * err[2] * dt_s, -_G, _G)
+            vel_int[0] = clamp(vel_int[0] + g.xy_vel_i * ex * dt_s, -_G, _G)
+            vel_int[1] = clamp(vel_int[1] + g.xy_vel_i * ey * dt_s, -_G, _G)
+            vel_int[2] = clamp(vel_int[2] + g.z_vel_i * ez * dt_s, -_G, _G)
 
         q_sp = thrust_to_attitude(thr, sp.yaw_rad)
         return q_sp, thr_mag

@@ -8,6 +8,7 @@ the average rate is exact even though messages leave on the caller's tick.
 from __future__ import annotations
 
 import enum
+import math
 from collections.abc import Mapping
 
 
@@ -137,7 +138,9 @@ class StreamTable:
         if t_s < self._next_min - 1e-9:  # the same tolerance as each stream's own test
             return []
         out = []
-        for mid, nxt in self._next.items():
+        nexts = self._next
+        soonest = math.inf
+        for mid, nxt in nexts.items():
             if t_s >= nxt - 1e-9:
                 out.append(mid)
                 iv = self._interval[mid]
@@ -145,7 +148,9 @@ class StreamTable:
                 if nxt <= t_s - iv:
                     # Far behind (time jumped): restart instead of sending a burst.
                     nxt = t_s + iv
-                self._next[mid] = nxt
-        self._next_min = min(self._next.values(), default=float("inf"))
+                nexts[mid] = nxt
+            if nxt < soonest:
+                soonest = nxt
+        self._next_min = soonest
         out.sort()
         return out

@@ -34,3 +34,22 @@ def test_hover_takes_off_hovers_lands_and_disarms(
     assert s["link"]["mocap"]["received"] > 0
     logs = list((tmp_path / "logs").glob("flight-*/mavlink.tlog"))
     assert logs and logs[0].stat().st_size > 0
+
+
+@pytest.mark.integration
+def test_circle_257g_dompc_holds_altitude_where_nmpc_sags(
+    fly: Callable[..., dict[str, Any]],
+) -> None:
+    """The paper's observer test: 257 g off-centre, unknown to the controller; the circle
+    of radius 1.8 m at 2 m/s and 1 m. DOMPC holds altitude, the NMPC alone sags."""
+    dompc = fly("circle-257g", "dompc")
+    nmpc = fly("circle-257g", "nmpc")
+    for s in (dompc, nmpc):
+        assert s["_exit"] == 0, s["_output"]
+        assert "TRAJECTORY" in s["states"] and s["failsafes"] == []
+        assert s["tracking_steps"] > 2000  # three laps of 5.7 s and the ramps at 100 Hz
+    assert dompc["rmse_m"]["z"] < 0.05
+    assert dompc["rmse_m"]["z"] < 0.25 * nmpc["rmse_m"]["z"]
+    assert nmpc["rmse_m"]["z"] > 0.3  # the unknown load really is there
+    for axis in ("x", "y"):
+        assert dompc["rmse_m"][axis] < nmpc["rmse_m"][axis]
