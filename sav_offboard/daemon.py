@@ -61,6 +61,9 @@ _TRACKING_STATES = frozenset(
 )  # fmt: skip
 _REQUEST_RETRY_S = 1.0
 _FRESH_S = 0.5  # a telemetry sample older than this is not used
+# With 100 Hz streams, this long without any message is a lost link; shorter than _FRESH_S
+# so that a cut is reported as one, not as a lost estimate.
+_LINK_SILENCE_S = 0.3
 _WATCHDOG_PERIOD_S = 0.25  # wall clock; the unit's WatchdogSec is 2 s
 
 
@@ -221,7 +224,14 @@ class Daemon:
 
     # -- the control loop ----------------------------------------------------------------
     def _fresh(self, sample: Any, now: float) -> bool:
-        return sample is not None and now - sample.t_local_s <= _FRESH_S
+        """Is the sample recent? Judged by when it was taken (its FCU stamp on our clock),
+        else by when it arrived."""
+        if sample is None:
+            return False
+        taken_s = self.fcu.fcu_to_local(sample.t_fcu_s)
+        if not math.isfinite(taken_s):
+            taken_s = sample.t_local_s
+        return now - taken_s <= _FRESH_S
 
     def _new(self, name: str, sample: Any) -> bool:
         """True once per sample: has it arrived since the last tick? Told by the source's
@@ -241,7 +251,7 @@ class Daemon:
         hb_ok = (
             tel.heartbeat is not None
             and now - tel.heartbeat.t_local_s < self.config.fcu.heartbeat_timeout_s
-            and now - self.fcu.last_message_t_s <= _FRESH_S
+            and now - self.fcu.last_message_t_s <= _LINK_SILENCE_S
         )
         lpos = tel.local_position if self._fresh(tel.local_position, now) else None
         att = tel.attitude_q if self._fresh(tel.attitude_q, now) else None

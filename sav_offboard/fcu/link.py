@@ -26,6 +26,7 @@ mavlink = mavutil.mavlink
 log = logging.getLogger(__name__)
 
 MAV_COMP_ID_AUTOPILOT1 = 1
+_OFFSET_WINDOW_S = 10.0
 
 
 class FcuError(RuntimeError):
@@ -89,6 +90,11 @@ class FcuLink:
         self.flavour: Flavour | None = None
         self.acks_unmatched = 0
         self.last_message_t_s = -math.inf
+        self.clock_offset_s: float | None = None
+        """Local clock minus FCU clock, s (None before the first stamped message)."""
+        self._offset_candidate_s = math.inf
+        self._offset_window_start_s = -math.inf
+        self._last_stamp_s = -math.inf
         """When the newest message from the FCU arrived (the link's clock), s."""
         self.connection = MavConnection(
             url,
@@ -162,13 +168,13 @@ class FcuLink:
             tel.heartbeat = Sample(msg, now, math.nan)
         elif mtype == "ATTITUDE_QUATERNION":
             q = np.array([msg.q1, msg.q2, msg.q3, msg.q4])
-            tel.attitude_q = Sample(q, now, msg.time_boot_ms * 1e-3)
+            tel.attitude_q = self._stamped(q, now, msg.time_boot_ms * 1e-3)
         elif mtype == "LOCAL_POSITION_NED":
             pv = np.array([msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz])
-            tel.local_position = Sample(pv, now, msg.time_boot_ms * 1e-3)
+            tel.local_position = self._stamped(pv, now, msg.time_boot_ms * 1e-3)
         elif mtype == "HIGHRES_IMU":
             a = np.array([msg.xacc, msg.yacc, msg.zacc])
-            tel.imu_a_frd = Sample(a, now, msg.time_usec * 1e-6)
+            tel.imu_a_frd = self._stamped(a, now, msg.time_usec * 1e-6)
         elif mtype == "EXTENDED_SYS_STATE":
             tel.landed_state = Sample(int(msg.landed_state), now, math.nan)
         elif mtype == "SYS_STATUS":
@@ -195,6 +201,33 @@ class FcuLink:
                 mfut.set_result(msg)
         for listener in self._listeners:
             listener(msg)
+
+    def _stamped(self, value: Any, arrival_s: float, t_fcu_s: float) -> Sample:
+        """A sample with its FCU time stamp mapped to the local clock.
+
+        The offset local - FCU is the smallest seen over the last window (the message
+        with the least transport delay); it is re-learnt every window so that the two
+        clocks' drift is followed, and at once when the stamps go back (a reboot).
+        """
+        if t_fcu_s < self._last_stamp_s - 1.0:  # stamps went back: the FCU rebooted
+            self.clock_offset_s = None
+            self._offset_candidate_s = math.inf
+        self._last_stamp_s = t_fcu_s
+        offset = arrival_s - t_fcu_s
+        if offset < self._offset_candidate_s:
+            self._offset_candidate_s = offset
+        if arrival_s - self._offset_window_start_s >= _OFFSET_WINDOW_S or (
+            self.clock_offset_s is None or offset < self.clock_offset_s
+        ):
+            self.clock_offset_s = self._offset_candidate_s
+            self._offset_candidate_s = math.inf
+            self._offset_window_start_s = arrival_s
+        return Sample(value, arrival_s, t_fcu_s)
+
+    def fcu_to_local(self, t_fcu_s: float) -> float:
+        """An FCU time stamp (s since its boot) on the local clock (s); NaN before the
+        first stamped message."""
+        return math.nan if self.clock_offset_s is None else t_fcu_s + self.clock_offset_s
 
     # -- sending ----------------------------------------------------------------
     def send_heartbeat(self) -> None:

@@ -1,0 +1,57 @@
+"""The FCU link's pure logic: time-stamp mapping and the autopilot from the heartbeat."""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MAVLINK20", "1")
+
+from pymavlink.dialects.v20 import common as mav
+
+from sav_offboard.fcu.link import FcuLink
+
+ENC = mav.MAVLink(None, srcSystem=1, srcComponent=1)
+
+
+def _decoded(msg: mav.MAVLink_message) -> mav.MAVLink_message:
+    return mav.MAVLink(None).parse_char(msg.pack(ENC))
+
+
+def _attitude(t_ms: int) -> mav.MAVLink_message:
+    return _decoded(mav.MAVLink_attitude_quaternion_message(t_ms, 1, 0, 0, 0, 0, 0, 0))
+
+
+def test_fcu_stamps_map_to_the_local_clock_by_the_least_delayed_message() -> None:
+    now = [100.0]
+    link = FcuLink("udpin:127.0.0.1:0", clock=lambda: now[0])
+    # FCU boot time 0 is local 90.0; transport delays of 5, 1 and 3 ms
+    for t_ms, delay_s in ((10_000, 0.005), (10_010, 0.001), (10_020, 0.003)):
+        now[0] = 90.0 + t_ms * 1e-3 + delay_s
+        link._handle(_attitude(t_ms))
+    assert abs(link.fcu_to_local(10.0) - 100.001) < 1e-9
+    sample = link.telemetry.attitude_q
+    assert sample is not None and sample.t_fcu_s == 10.02
+
+
+def test_a_new_window_follows_a_clock_that_moved() -> None:
+    now = [0.0]
+    link = FcuLink("udpin:127.0.0.1:0", clock=lambda: now[0])
+    for k in range(30):  # 10 s at 2 Hz, then the FCU reboots: its stamps restart at 0
+        t_fcu_s = k * 0.5 if k < 20 else (k - 20) * 0.5
+        now[0] = 50.0 + k * 0.5 + 0.002
+        link._handle(_attitude(round(t_fcu_s * 1000)))
+    offset = link.clock_offset_s
+    assert offset is not None and abs(offset - 60.002) < 1e-6
+
+
+def test_the_heartbeat_names_the_autopilot_and_foreign_systems_are_counted() -> None:
+    link = FcuLink("udpin:127.0.0.1:0", clock=lambda: 0.0)
+    hb = mav.MAVLink_heartbeat_message(
+        mav.MAV_TYPE_QUADROTOR, mav.MAV_AUTOPILOT_PX4, 1 | 128, 6 << 16, mav.MAV_STATE_ACTIVE, 3
+    )
+    link._handle(_decoded(hb))
+    assert link.flavour is not None and link.flavour.name == "px4"
+    assert link.telemetry.armed and link.telemetry.custom_mode == 6 << 16
+    other = mav.MAVLink(None, srcSystem=2, srcComponent=1)
+    link._handle(mav.MAVLink(None).parse_char(hb.pack(other)))
+    assert link.counters.foreign == 1
