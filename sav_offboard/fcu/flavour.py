@@ -7,9 +7,10 @@ parameters. The daemon asks the flavour, never ``if ardupilot:``.
 
 from __future__ import annotations
 
-import struct
 from dataclasses import dataclass
 from typing import ClassVar, Protocol
+
+from sav_offboard.params.encoding import ParamEncoding, decode, encode, param_type_of
 
 MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
 MAV_MODE_FLAG_SAFETY_ARMED = 128
@@ -55,10 +56,6 @@ class Flavour(Protocol):
         ...
 
 
-# MAV_PARAM_TYPE values.
-_INT_TYPES = {1: "B", 2: "b", 3: "H", 4: "h", 5: "I", 6: "i"}
-
-
 class Px4Flavour:
     """PX4: modes in custom_mode bits 16-23 (main) and 24-31 (sub); integer
     parameters travel bytewise in the float field (``PARAM_ENCODE_BYTEWISE``)."""
@@ -102,18 +99,10 @@ class Px4Flavour:
         return name
 
     def decode_param(self, value: float, param_type: int) -> float:
-        fmt = _INT_TYPES.get(param_type)
-        if fmt is None:
-            return float(value)
-        raw = struct.pack("<f", value)
-        return float(struct.unpack("<" + fmt, raw[: struct.calcsize(fmt)])[0])
+        return float(decode(value, param_type_of(param_type), ParamEncoding.BYTEWISE))
 
     def encode_param(self, value: float, param_type: int) -> float:
-        fmt = _INT_TYPES.get(param_type)
-        if fmt is None:
-            return float(value)
-        packed = struct.pack("<" + fmt, int(value)).ljust(4, b"\0")
-        return float(struct.unpack("<f", packed)[0])
+        return encode(value, param_type_of(param_type), ParamEncoding.BYTEWISE)
 
 
 def flavour_for(autopilot: int) -> Flavour:

@@ -25,9 +25,9 @@ def test_px4_int32_travels_as_its_bytes(value: int) -> None:
     assert px4.decode_param(wire, 6) == value
 
 
-def test_px4_float_is_untouched() -> None:
+def test_px4_float_travels_as_a_float32() -> None:
     px4 = Px4Flavour()
-    assert px4.encode_param(0.31, 9) == 0.31
+    assert px4.encode_param(0.31, 9) == struct.unpack("<f", struct.pack("<f", 0.31))[0]
     assert px4.decode_param(0.5, 9) == 0.5
 
 
