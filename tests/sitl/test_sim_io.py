@@ -25,7 +25,9 @@ def test_mocap_goes_out_like_a_mocap_bridge_at_its_rate() -> None:
                     msgs.append(m)
 
             p.run_until(lambda q: q.t_ms >= 1000, 200, each=drain)
-            drain(p)
+            # The sim waits for the next step now; let what it sent last arrive.
+            while (m := mocap_rx.recv_match(blocking=True, timeout=0.2)) is not None:
+                msgs.append(m)
             pose = [m for m in msgs if m.get_type() == "ATT_POS_MOCAP"]
             odom = [m for m in msgs if m.get_type() == "ODOMETRY"]
             # 120 Hz source (the scenario's), one second, both messages per sample.
@@ -35,8 +37,10 @@ def test_mocap_goes_out_like_a_mocap_bridge_at_its_rate() -> None:
             assert (o.frame_id, o.child_frame_id) == (MAV.MAV_FRAME_LOCAL_NED,
                                                        MAV.MAV_FRAME_BODY_FRD)
             assert math.isnan(o.vx)
-            # Stamped with the sample's sim time, which is the latency before now.
-            assert sim.t_s * 1e6 - o.time_usec == pytest.approx(8000, abs=1500)
+            # Stamped with the sample's sim time: the latency (8 ms) before its release,
+            # which was at most one 120 Hz period before now.
+            age_us = sim.t_s * 1e6 - o.time_usec
+            assert 8000 - 1 <= age_us <= 8000 + 1e6 / 120 + 1
             assert pose[-1].z == pytest.approx(float(sim.plant.state.p_ned[2]), abs=0.01)
             assert o.get_srcComponent() == 197
     finally:
