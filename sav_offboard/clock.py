@@ -64,8 +64,7 @@ class FcuClock:
     the loss and act on it.
     """
 
-    def __init__(self, gate: Iterable[str], period_s: float, stall_s: float = 0.5) -> None:
-        self._period_s = period_s
+    def __init__(self, gate: Iterable[str], stall_s: float = 0.5) -> None:
         self._stall_s = stall_s
         self._latest: dict[str, float] = {}
         self._at_tick: dict[str, float] = {}

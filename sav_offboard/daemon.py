@@ -88,7 +88,7 @@ class Daemon:
         self.period_s = cfg.control.dt_s
         self.clock: LoopClock
         if self.options.fast:
-            self._fcu_clock: FcuClock | None = FcuClock(["ATTITUDE"], self.period_s)
+            self._fcu_clock: FcuClock | None = FcuClock(["ATTITUDE"])
             self.clock = self._fcu_clock
         else:
             self._fcu_clock = None
@@ -120,6 +120,10 @@ class Daemon:
         self._watchdog_wall_s = -math.inf
         self._last_tick_s = -math.inf
         self._t0_s = 0.0
+        self._finished = False
+        self._last_out: MissionOutput | None = None
+        self._last_error_m = math.nan
+        self._last_d_ned: FloatArray = np.zeros(3)
         self._heartbeat_s = -math.inf
         self._shutdown = False
         self._gripper_applied_us: int | None = None
@@ -361,8 +365,6 @@ class Daemon:
                 self._report_status(now)
             next_t = (now if self.options.fast else next_t) + dt
 
-    _finished = False
-
     def _tick(self, now: float, jitter: float) -> None:
         inputs, state, z = self._inputs(now)
         q = state.q_ned_frd if state is not None else None
@@ -517,7 +519,7 @@ class Daemon:
                 await asyncio.to_thread(self.flight_log.drain)
 
     def _report_status(self, now: float) -> None:
-        out = getattr(self, "_last_out", None)
+        out = self._last_out
         if out is None:
             return
         text = out.status_text
@@ -525,8 +527,7 @@ class Daemon:
         if self.options.status is not None:
             cmd = self._last_command
             solve_ms = cmd.solve_time_s * 1e3 if cmd is not None else math.nan
-            d = getattr(self, "_last_d_ned", np.zeros(3))
-            err = getattr(self, "_last_error_m", math.nan)
+            d, err = self._last_d_ned, self._last_error_m
             self.options.status(
                 f"t={now - self._t0_s:6.1f}s {out.state.name:<11} err {err * 100:5.1f} cm "
                 f"d_W ({d[0]:+.2f} {d[1]:+.2f} {d[2]:+.2f}) m/s2 solve {solve_ms:4.2f} ms"

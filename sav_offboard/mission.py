@@ -312,13 +312,28 @@ class Mission:
             and float(np.linalg.norm(inp.v_ned)) <= tol.speed_m_s
         )
 
+    def _land_if_late(self) -> None:
+        """A move that has not arrived by its settle timeout: land where it is."""
+        if self._t_s > self._move_end_t_s + self.config.tolerance.settle_timeout_s:
+            self._raise(FailsafeReason.TARGET_NOT_REACHED)
+            self._enter(S.LAND)
+
     def _moving_to(self, inp: MissionInputs, next_state: MissionState) -> None:
         """Common logic of a move: on arrival go on; too late: land where it is."""
         if self._arrived(inp):
             self._enter(next_state)
-        elif self._t_s > self._move_end_t_s + self.config.tolerance.settle_timeout_s:
-            self._raise(FailsafeReason.TARGET_NOT_REACHED)
-            self._enter(S.LAND)
+        else:
+            self._land_if_late()
+
+    def _arrival_kept(self, inp: MissionInputs) -> bool:
+        """True from the first arrival of the move on (its time in ``_arrived_t_s``);
+        too late: land where it is."""
+        if self._arrived_t_s is None:
+            if not self._arrived(inp):
+                self._land_if_late()
+                return False
+            self._arrived_t_s = self._t_s
+        return True
 
     def _abandon_grasp(self, reason: FailsafeReason) -> None:
         self._raise(reason)
@@ -472,15 +487,9 @@ class Mission:
         if g.confirm_added_mass_m_s2 is None:
             self._moving_to(inp, S.DESCEND)
             return
-        if self._arrived_t_s is None:
-            if self._arrived(inp):
-                self._arrived_t_s = self._t_s
-            elif self._t_s > self._move_end_t_s + self.config.tolerance.settle_timeout_s:
-                self._raise(FailsafeReason.TARGET_NOT_REACHED)
-                self._enter(S.LAND)
-                return
-            else:
-                return
+        if not self._arrival_kept(inp):
+            return
+        assert self._arrived_t_s is not None
         # Hover above the object: the observer's baseline, clear of the surface's
         # ground effect, at the height the lift comes back to.
         self._sample_d_z(inp, self._baseline_d_z)
@@ -532,15 +541,9 @@ class Mission:
 
     def _lift(self, inp: MissionInputs) -> None:
         g = self.config.grasp
-        if self._arrived_t_s is None:
-            if self._arrived(inp):
-                self._arrived_t_s = self._t_s
-            elif self._t_s > self._move_end_t_s + self.config.tolerance.settle_timeout_s:
-                self._raise(FailsafeReason.TARGET_NOT_REACHED)
-                self._enter(S.LAND)
-                return
-            else:
-                return
+        if not self._arrival_kept(inp):
+            return
+        assert self._arrived_t_s is not None
         if g.confirm_added_mass_m_s2 is None:
             self._enter(S.TRANSPORT)
             return
