@@ -3,6 +3,7 @@
     sav-offboard [--config FILE] [--controller dompc|nmpc|pid]     # on the vehicle
     sav-offboard --sitl [--scenario NAME] [--fast] [--summary-json FILE]
     sav-offboard plot LOG_DIR [-o OUT_DIR]
+    sav-offboard experiment NAME [--trials N] [--seed S] [--jobs J] [--out DIR]
 
 With ``--sitl`` the simulator runs as a separate process (``python -m sitl``) and the
 daemon talks to it over UDP and a pty exactly as to a vehicle.
@@ -64,15 +65,28 @@ def _free_udp_port() -> int:
 
 
 def sitl_config(
-    scenario: str, controller: str | None, workdir: Path, ports: dict[str, int]
+    scenario: str,
+    controller: str | None,
+    workdir: Path,
+    ports: dict[str, int],
+    mission: str | None = None,
 ) -> dict[str, Any]:
-    """The daemon's configuration (as a dict) for flying the SITL in ``scenario``."""
+    """The daemon's configuration (as a dict) for flying the SITL in ``scenario``.
+
+    ``mission`` names the shipped scenario whose mission overlay to fly (default: the
+    scenario's own name); a scenario file of its own (a perturbed copy of a shipped one,
+    say) flies the mission of the scenario it was made from this way.
+    """
     data = yaml.safe_load(default_config_text())
     overlays = sitl_mission_overlays()
-    if scenario in overlays:
+    known = ", ".join(sorted(overlays))
+    if mission is not None:
+        if mission not in overlays:
+            raise ConfigError("--mission", f"unknown mission {mission!r} (known: {known})")
+        data = _deep_merge(data, overlays[mission])
+    elif scenario in overlays:
         data = _deep_merge(data, overlays[scenario])
-    elif not Path(scenario).is_file():
-        known = ", ".join(sorted(overlays))
+    if scenario not in overlays and not Path(scenario).is_file():
         raise ConfigError("--scenario", f"unknown scenario {scenario!r} (known: {known})")
     wiring: dict[str, Any] = {
         "fcu": {"url": f"udpin:127.0.0.1:{ports['onboard']}"},
@@ -169,7 +183,7 @@ async def fly_sitl(args: argparse.Namespace) -> dict[str, Any]:
     ports = {name: _free_udp_port() for name in ("onboard", "gcs", "mocap")}
     if not args.fast:
         ports["gcs"] = 14550  # a ground station (QGroundControl) listening sees it live
-    data = sitl_config(args.scenario, args.controller, workdir, ports)
+    data = sitl_config(args.scenario, args.controller, workdir, ports, args.mission)
     if args.log_dir is not None:
         data["log"]["dir"] = str(args.log_dir)
     data = apply_overrides(data, args.set)
@@ -218,6 +232,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--sitl", action="store_true", help="fly the built-in simulator")
     p.add_argument("--scenario", default="grasp-sphere", help="SITL scenario (with --sitl)")
     p.add_argument("--seed", type=int, default=None, help="SITL seed (with --sitl)")
+    p.add_argument("--mission", default=None, metavar="NAME",
+                   help="fly this shipped scenario's mission (with --sitl; default: the "
+                        "scenario's own), e.g. for a scenario file derived from it")
     speed = p.add_mutually_exclusive_group()
     speed.add_argument("--fast", dest="fast", action="store_true", default=False,
                        help="accelerated deterministic time: follow the FCU's time stamps "
@@ -249,6 +266,10 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ["plot"]:
         return _plot_main(argv[1:])
+    if argv[:1] == ["experiment"]:
+        from sav_offboard.experiments.cli import main as experiment_main
+
+        return experiment_main(argv[1:])
     args = _parser().parse_args(argv)
     logging.basicConfig(
         level=logging.WARNING - 10 * args.verbose,
