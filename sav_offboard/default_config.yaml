@@ -69,6 +69,7 @@ mission:
     dropoff_ne_m: [3.5, 0.0]
     release_altitude_m: 1.0
     release_hold_s: 3.0
+    after_release: return              # or land: at the drop-off point
   return_to: {ne_m: null, altitude_m: 1.0}   # null: back above the take-off point
   land:
     speed_m_s: 0.3

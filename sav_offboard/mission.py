@@ -567,8 +567,9 @@ class Mission:
         if not self._wait_ack(inp, failed):
             return
         assert self._ack_t_s is not None
-        if self._t_s - self._ack_t_s >= self.config.grasp.release_hold_s:
-            self._enter(S.RETURN)
+        g = self.config.grasp
+        if self._t_s - self._ack_t_s >= g.release_hold_s:
+            self._enter(S.LAND if g.after_release == "land" else S.RETURN)
 
     def _hover(self, inp: MissionInputs) -> None:
         if self._t_s - self._entered_t_s >= self.config.hover.duration_s:

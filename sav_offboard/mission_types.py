@@ -247,9 +247,15 @@ class GraspConfig:
     """Altitude at which the object is released, m."""
     release_hold_s: float = 3.0
     """Hold after the release command is acknowledged, s."""
+    after_release: str = "return"
+    """``return``: fly back (``mission.return_to``) and land there; ``land``: land at the
+    drop-off point (experiment campaigns, where what follows the drop-off is not judged)."""
 
     def __post_init__(self) -> None:
         _ne("object_ne_m", self.object_ne_m)
+        _check(
+            self.after_release in ("return", "land"), "after_release", "must be return or land"
+        )
         _ne("dropoff_ne_m", self.dropoff_ne_m)
         _positive(
             ("approach_altitude_m", self.approach_altitude_m),

@@ -210,6 +210,19 @@ NOMINAL_GRASP = [
 ]  # fmt: skip
 
 
+def test_grasp_mission_lands_at_the_dropoff_when_asked() -> None:
+    cfg = dataclasses.replace(
+        GRASP, grasp=dataclasses.replace(GRASP.grasp, after_release="land")
+    )
+    outs, world = fly(cfg)
+    assert outs[-1].done and not world.armed
+    assert states(outs) == [s for s in NOMINAL_GRASP if s is not S.RETURN]
+    land = [o for o in outs if o.state is S.LAND]
+    ref = land[0].reference
+    assert ref is not None
+    np.testing.assert_allclose(ref.sample(land[0].t_s).p_ned[:2], cfg.grasp.dropoff_ne_m, atol=0.05)
+
+
 def test_grasp_mission_nominal() -> None:
     outs, world = fly(GRASP)
     assert states(outs) == NOMINAL_GRASP
