@@ -584,6 +584,7 @@ class Daemon:
                 "mocap": {
                     **asdict(self.mocap.connection.counters),
                     "rejected": self.mocap.rejected,
+                    "duplicates": self.mocap.duplicates,
                 },
             },
         )

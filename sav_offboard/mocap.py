@@ -19,6 +19,9 @@ from sav_offboard.mavconn import MavConnection
 
 # ODOMETRY frames a pose in a local NED world can come in (MAV_FRAME values).
 _NED_FRAMES = frozenset({1, 20})  # MAV_FRAME_LOCAL_NED, MAV_FRAME_LOCAL_FRD
+_RESTART_S = 1.0
+"""A stamp this far or more behind the latest is a restarted bridge's clock, not a
+repeated sample: it is taken."""
 
 
 @dataclass(frozen=True)
@@ -45,6 +48,9 @@ class MocapInput:
         with each accepted pose (the daemon forwards it to the FCU as vision)."""
         self.latest: MocapPose | None = None
         self.rejected = 0
+        self.duplicates = 0
+        """Samples whose stamp was not newer than the latest: a bridge sending one pose as
+        both ATT_POS_MOCAP and ODOMETRY, or reordered datagrams."""
         self._clock = clock
         self._on_pose = on_pose
         self.connection = MavConnection(url, self._handle)
@@ -67,6 +73,9 @@ class MocapInput:
         if not pose_message:
             return
         t_source_s = msg.time_usec * 1e-6
+        if self.latest is not None and 0.0 <= self.latest.t_source_s - t_source_s < _RESTART_S:
+            self.duplicates += 1  # seen already, or older than what was forwarded
+            return
         p_ned = np.array((msg.x, msg.y, msg.z), dtype=np.float64)
         q = np.array(msg.q, dtype=np.float64)
         q_norm = float(np.linalg.norm(q))
