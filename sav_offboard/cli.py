@@ -33,6 +33,7 @@ import yaml
 from sav_offboard.config import ConfigFileError, default_config_text, load_config, parse_config
 from sav_offboard.daemon import Daemon, DaemonOptions
 from sav_offboard.errors import ConfigError
+from sav_offboard.fcu.link import FcuSetupError
 
 log = logging.getLogger("sav_offboard")
 
@@ -291,6 +292,9 @@ def main(argv: list[str] | None = None) -> int:
             summary = asyncio.run(_run_daemon(Daemon(config, DaemonOptions(fast=args.fast))))
     except (ConfigFileError, ConfigError) as exc:
         print(f"sav-offboard: config: {exc}", file=sys.stderr)
+        return EXIT_CONFIG
+    except FcuSetupError as exc:
+        print(f"sav-offboard: flight controller: {exc}", file=sys.stderr)
         return EXIT_CONFIG
     except KeyboardInterrupt:
         return EXIT_FAILED

@@ -13,7 +13,7 @@ import asyncio
 import logging
 import math
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from typing import Any, Protocol
 
 log = logging.getLogger(__name__)
@@ -44,13 +44,18 @@ class MonotonicClock:
         return time.monotonic()
 
 
-# The stamp of each message, in seconds of the FCU's boot time.
-_STAMPS = {
+# The stamp of each message, in seconds of the FCU's boot time (None: not stamped).
+_STAMPS: dict[str, Callable[[Any], float | None]] = {
     "HIGHRES_IMU": lambda m: m.time_usec * 1e-6,
     "ATTITUDE_QUATERNION": lambda m: m.time_boot_ms * 1e-3,
     "LOCAL_POSITION_NED": lambda m: m.time_boot_ms * 1e-3,
     "ATTITUDE": lambda m: m.time_boot_ms * 1e-3,
+    # the FCU's answer to our request (tc1 = its time, ns); its own requests have tc1 = 0
+    "TIMESYNC": lambda m: m.tc1 * 1e-9 if m.tc1 > 0 else None,
 }
+BOOT_GATE = ("TIMESYNC",)
+"""What the clock ticks on before the streams are set up: the answers to the TIMESYNC the
+loop sends each tick (every autopilot answers; ArduPilot streams nothing unasked)."""
 
 
 class FcuClock:
@@ -91,6 +96,8 @@ class FcuClock:
         if stamp is None:
             return
         t = stamp(msg)
+        if t is None:
+            return
         self.newest_s = max(self.newest_s, t)
         if name not in self._latest:
             return

@@ -138,9 +138,19 @@ class FcuConfig:
     """Used with ``from_fcu`` when the parameter cannot be read, normalised 0..1."""
     heartbeat_timeout_s: float = 1.5
     """No heartbeat for this long: the FCU link is lost, s."""
+    ekf_origin_deg_m: tuple[float, float, float] = (22.3045, 114.1794, 10.0)
+    """Latitude, longitude (WGS84, deg) and altitude (AMSL, m) of the local NED origin,
+    sent as SET_GPS_GLOBAL_ORIGIN to an autopilot whose EKF needs it to use the mocap
+    without GPS (ArduPilot). Only ground stations' maps show it."""
 
     def __post_init__(self) -> None:
         _check_mavlink_url("url", self.url)
+        lat, lon, alt = self.ekf_origin_deg_m
+        _check(
+            -90 <= lat <= 90 and -180 <= lon <= 180 and math.isfinite(alt) and abs(alt) < 1e4,
+            "ekf_origin_deg_m",
+            "expected [latitude -90..90, longitude -180..180, altitude m]",
+        )
         for key in ("sysid", "target_sysid"):
             _check(1 <= getattr(self, key) <= 255, key, "must be a MAVLink system id 1..255")
         _check(1 <= self.compid <= 255, "compid", "must be a MAVLink component id 1..255")

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from sav_offboard.clock import FcuClock, LoopClock, MonotonicClock
+from sav_offboard.clock import BOOT_GATE, FcuClock, LoopClock, MonotonicClock
 from sav_offboard.config import ControllerKind, DaemonConfig
 from sav_offboard.control.nmpc import Nmpc
 from sav_offboard.control.pid import PidController
@@ -33,7 +33,8 @@ from sav_offboard.control.types import (
     ReferenceSample,
     VehicleState,
 )
-from sav_offboard.fcu.link import FcuError, FcuLink
+from sav_offboard.fcu.flavour import LOOP_STREAM_NAMES, Flavour
+from sav_offboard.fcu.link import FcuError, FcuLink, FcuSetupError
 from sav_offboard.flightlog import ControllerRecord, FlightLog
 from sav_offboard.frames import GRAVITY_M_S2, FloatArray, quat_to_euler
 from sav_offboard.gripper import GripperError, GripperLink
@@ -53,8 +54,7 @@ MAV_RESULT_ACCEPTED = 0
 MAV_LANDED_STATE_ON_GROUND = 1
 
 # Streams the loop reads, at the loop's rate (message id, name).
-_STREAMS = ((31, "ATTITUDE_QUATERNION"), (105, "HIGHRES_IMU"), (32, "LOCAL_POSITION_NED"))
-_SLOW_STREAMS = ((245, 5.0), (1, 0.0))  # EXTENDED_SYS_STATE 5 Hz; SYS_STATUS at its default
+_BOOTED_LONG_AGO_S = 5.0  # FCU uptime past its ready text (ArduPilot: ~1.4 s after boot)
 _TRACKING_STATES = frozenset(
     {MissionState.HOVER, MissionState.TRAJECTORY, MissionState.GOTO_OBJECT,
      MissionState.TRANSPORT, MissionState.RETURN, MissionState.GOTO_START}
@@ -88,7 +88,7 @@ class Daemon:
         self.period_s = cfg.control.dt_s
         self.clock: LoopClock
         if self.options.fast:
-            self._fcu_clock: FcuClock | None = FcuClock(["ATTITUDE"])
+            self._fcu_clock: FcuClock | None = FcuClock(BOOT_GATE)
             self.clock = self._fcu_clock
         else:
             self._fcu_clock = None
@@ -134,6 +134,7 @@ class Daemon:
         self._last_samples: dict[str, float] = {}
         self._last_command: AttitudeThrustCommand | None = None
         self._prev_observer_on = False
+        self._armed_since_s = math.inf
         self.grasped = False
         self._build_controllers()
 
@@ -154,8 +155,8 @@ class Daemon:
         return self.clock.now()
 
     def _forward_pose(self, pose: MocapPose) -> None:
-        """Mocap to the FCU's EKF as external vision, at the mocap rate: PX4's EKF2 fuses
-        VISION_POSITION_ESTIMATE, not ATT_POS_MOCAP."""
+        """Mocap to the FCU's EKF as external vision, at the mocap rate: PX4's EKF2 and
+        ArduPilot's EKF3 (VISO_TYPE 1) fuse VISION_POSITION_ESTIMATE, not ATT_POS_MOCAP."""
         if not self.fcu.connection.is_open or self.fcu.flavour is None:
             return
         roll, pitch, yaw = quat_to_euler(pose.q_ned_frd)
@@ -187,16 +188,27 @@ class Daemon:
         mission waits in its preflight checks until this is done."""
         flavour = self.fcu.flavour
         assert flavour is not None
-        rate_hz = 1.0 / self.period_s
-        for msg_id, _name in _STREAMS:
-            result = await self.fcu.set_message_rate(msg_id, rate_hz)
+        wanted = self.config.fcu.autopilot.value
+        if wanted != "auto" and wanted != flavour.name:
+            raise FcuSetupError(
+                f"fcu.autopilot is {wanted} but the flight controller is {flavour.name}"
+            )
+        await self._wait_fcu_ready(flavour)
+        loop_hz = 1.0 / self.period_s
+        for req in flavour.streams:
+            hz = loop_hz if req.loop else req.rate_hz
+            result = await self.fcu.set_message_rate(req.message_id, hz)
             if result != MAV_RESULT_ACCEPTED:
-                log.warning("message %d at %.0f Hz refused (result %d)", msg_id, rate_hz, result)
-        for msg_id, hz in _SLOW_STREAMS:
-            if hz > 0:
-                await self.fcu.set_message_rate(msg_id, hz)
+                log.warning("message %d at %.0f Hz refused (result %d)",
+                            req.message_id, hz, result)  # fmt: skip
+        if flavour.needs_ekf_origin:
+            await self._set_ekf_origin()
         if self._fcu_clock is not None:
             await self._gate_on_streams(self._fcu_clock)
+        for requirement in flavour.param_requirements:
+            value = await self.fcu.read_param(requirement.name)
+            if not requirement.ok(value):
+                raise FcuSetupError(f"{requirement.name} is {value:g}: {requirement.need}")
         if self.config.fcu.hover_thrust_from_fcu:
             try:
                 self.hover_thrust_norm = await self.fcu.read_param(flavour.hover_thrust_param)
@@ -210,11 +222,38 @@ class Daemon:
         self._setup_done = True
         self.notifier.ready("links up")
 
+    async def _wait_fcu_ready(self, flavour: Flavour) -> None:
+        """Until the autopilot takes commands: its ready text seen, or its clock showing
+        it booted well before we connected (the text came before we listened)."""
+        text = flavour.ready_text
+        if text is None:
+            return
+        deadline = time.monotonic() + self.options.setup_timeout_s
+        while text not in self.fcu.texts_seen and self.fcu.fcu_time_s < _BOOTED_LONG_AGO_S:
+            if time.monotonic() > deadline:
+                raise FcuError(f"no {text!r} from the flight controller")
+            if not self.options.fast:  # in lock-step the tick sends one already
+                self._send_timesync(self.clock.now())
+            await asyncio.sleep(0.1 if not self.options.fast else 0.01)
+        log.info("fcu: ready (%s)", text if text in self.fcu.texts_seen else "booted earlier")
+
+    async def _set_ekf_origin(self) -> None:
+        """SET_GPS_GLOBAL_ORIGIN until the FCU answers with GPS_GLOBAL_ORIGIN."""
+        lat, lon, alt = self.config.fcu.ekf_origin_deg_m
+        for _ in range(3):
+            self.fcu.send_ekf_origin(lat, lon, alt)
+            try:
+                await self.fcu.wait_message("GPS_GLOBAL_ORIGIN", 1.0)
+                return
+            except FcuError:
+                continue
+        log.warning("fcu: the EKF origin was not confirmed (no GPS_GLOBAL_ORIGIN)")
+
     async def _gate_on_streams(self, clock: FcuClock) -> None:
         """Tick on every stream the loop reads, once each arrives at every step: a stream
         still at its old rate would leave a step without a sample, and a lock-step
         simulator waiting for the step token."""
-        names = [name for _, name in _STREAMS]
+        names = LOOP_STREAM_NAMES
         steady = 0
         last: dict[str, float] = {}
         while steady < 5:
@@ -280,6 +319,11 @@ class Daemon:
         status = self.gripper.latest_status()
         flavour = self.fcu.flavour
         custom_mode = tel.custom_mode
+        if not tel.armed:
+            self._armed_since_s = math.inf
+        elif self._armed_since_s == math.inf:
+            self._armed_since_s = now
+        spool_up_s = flavour.spool_up_s if flavour is not None else 0.0
         landed = None
         if tel.landed_state is not None:
             landed = tel.landed_state.value == MAV_LANDED_STATE_ON_GROUND
@@ -302,6 +346,8 @@ class Daemon:
             landed=landed,
             shutdown_requested=self._shutdown,
             yaw_rad=quat_to_euler(q)[2] if q is not None else math.nan,
+            fcu_prearm_ok=tel.prearm_ok,
+            spooling=tel.armed and now - self._armed_since_s < spool_up_s,
         )
         return inputs, state, z
 
@@ -502,7 +548,7 @@ class Daemon:
 
     # -- time sync, heartbeat, status ------------------------------------------------------
     def _send_timesync(self, now: float) -> None:
-        self.fcu.mav.timesync_send(0, int(now * 1e9) if math.isfinite(now) else 0)
+        self.fcu.send_timesync(now)
 
     async def _heartbeat_loop(self) -> None:
         """1 Hz on the wall clock; in lock-step simulation the tick sends it instead, on

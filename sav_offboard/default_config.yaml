@@ -12,6 +12,7 @@ fcu:
   hover_thrust: from_fcu        # read MPC_THR_HOVER / MOT_THST_HOVER, or a number 0.05..0.95
   hover_thrust_fallback: 0.31
   heartbeat_timeout_s: 1.5
+  ekf_origin_deg_m: [22.3045, 114.1794, 10.0]   # lat, lon, alt of NED 0 (ArduPilot's EKF)
 
 mocap:
   url: udpin:0.0.0.0:14560      # the mocap bridge (the SITL's mocap source) sends here

@@ -437,6 +437,8 @@ class Mission:
         waiting = self._checks(inp)
         if inp.armed:
             waiting.append("disarmed vehicle")
+        if not inp.fcu_prearm_ok:
+            waiting.append("FCU pre-arm checks")
         self._waiting = tuple(waiting)
         pf = self.config.preflight
         if waiting:
@@ -461,7 +463,7 @@ class Mission:
             self._raise(FailsafeReason.LEFT_OFFBOARD)
             self._enter(S.ABORTED)
             return
-        if inp.armed and inp.in_offboard:
+        if inp.armed and inp.in_offboard and not inp.spooling:
             self._enter(S.TAKEOFF)
             return
         elapsed = self._t_s - self._entered_t_s

@@ -430,6 +430,9 @@ class MissionInputs:
     d_ned: the observer's disturbance estimate (3,), m/s^2, NED (None: no observer).
     landed: the FCU's landed state (None: not reported).
     shutdown_requested: SIGTERM (or the operator) asks the mission to land and finish.
+    fcu_prearm_ok: the FCU's own pre-arm checks pass (SYS_STATUS; True when not reported).
+    spooling: armed, but the motors have not spun up yet (ArduPilot idles them for 2 s
+    after arming): no thrust answers a command until then.
     """
 
     p_ned: FloatArray
@@ -448,6 +451,8 @@ class MissionInputs:
     landed: bool | None = None
     shutdown_requested: bool = False
     yaw_rad: float = math.nan
+    fcu_prearm_ok: bool = True
+    spooling: bool = False
 
 
 @dataclass(frozen=True)

@@ -7,6 +7,7 @@ parameters. The daemon asks the flavour, never ``if ardupilot:``.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import ClassVar, Protocol
 
@@ -28,12 +29,49 @@ class ModeCommand:
     param3: float
 
 
+@dataclass(frozen=True)
+class ParamRequirement:
+    """A parameter the daemon cannot fly without: ``ok(value)`` must hold; ``need`` says
+    what value it needs and why (for the refusal)."""
+
+    name: str
+    ok: Callable[[float], bool]
+    need: str
+
+
+@dataclass(frozen=True)
+class StreamRequest:
+    """A message the daemon asks for: id, rate in Hz (``loop``: at the control rate)."""
+
+    message_id: int
+    rate_hz: float
+    loop: bool = False
+
+
+# Streams the control loop reads at its own rate, in both autopilots.
+_LOOP_STREAMS = (
+    StreamRequest(31, 0.0, loop=True),  # ATTITUDE_QUATERNION
+    StreamRequest(105, 0.0, loop=True),  # HIGHRES_IMU
+    StreamRequest(32, 0.0, loop=True),  # LOCAL_POSITION_NED
+)
+LOOP_STREAM_NAMES = ("ATTITUDE_QUATERNION", "HIGHRES_IMU", "LOCAL_POSITION_NED")
+
+
 class Flavour(Protocol):
     """One autopilot's conventions."""
 
     name: str
     hover_thrust_param: str
     force_disarm_magic: float
+    ready_text: str | None
+    """The STATUSTEXT after which the autopilot takes commands (None: from the first
+    heartbeat on)."""
+    spool_up_s: float
+    """After arming, the motors idle this long before thrust answers a command, s."""
+    needs_ekf_origin: bool
+    """Its EKF needs SET_GPS_GLOBAL_ORIGIN before it uses external navigation (no GPS)."""
+    param_requirements: tuple[ParamRequirement, ...]
+    streams: tuple[StreamRequest, ...]
 
     def is_offboard(self, custom_mode: int) -> bool:
         """True when the heartbeat's custom mode is the one the daemon flies in."""
@@ -60,9 +98,15 @@ class Px4Flavour:
     """PX4: modes in custom_mode bits 16-23 (main) and 24-31 (sub); integer
     parameters travel bytewise in the float field (``PARAM_ENCODE_BYTEWISE``)."""
 
-    name = "px4"
-    hover_thrust_param = "MPC_THR_HOVER"
-    force_disarm_magic = 21196.0
+    name: str = "px4"
+    hover_thrust_param: str = "MPC_THR_HOVER"
+    force_disarm_magic: float = 21196.0
+    ready_text: str | None = None
+    spool_up_s: float = 0.0
+    needs_ekf_origin: bool = False
+    param_requirements: tuple[ParamRequirement, ...] = ()
+    # EXTENDED_SYS_STATE 5 Hz; SYS_STATUS and the rest at PX4's onboard defaults
+    streams: tuple[StreamRequest, ...] = (*_LOOP_STREAMS, StreamRequest(245, 5.0))
     MAIN_OFFBOARD = 6
     _MAIN: ClassVar[dict[int, str]] = {
         1: "MANUAL",
@@ -105,8 +149,72 @@ class Px4Flavour:
         return encode(value, param_type_of(param_type), ParamEncoding.BYTEWISE)
 
 
+GUID_OPTIONS_SET_ATTITUDE_TARGET_THRUST = 8
+"""GUID_OPTIONS bit 3: SET_ATTITUDE_TARGET's thrust is thrust, not a climb rate."""
+
+
+def _thrust_is_thrust(value: float) -> bool:
+    return int(value) & GUID_OPTIONS_SET_ATTITUDE_TARGET_THRUST != 0
+
+
+class ArduPilotFlavour:
+    """ArduCopter: copter mode numbers in custom_mode, attitude control in GUIDED_NOGPS;
+    integer parameters travel as float values (C cast). Nothing is streamed unless asked
+    for, commands before "ArduPilot Ready" are lost, and the motors idle for 2 s after
+    arming."""
+
+    name: str = "ardupilot"
+    hover_thrust_param: str = "MOT_THST_HOVER"
+    force_disarm_magic: float = 21196.0
+    ready_text: str | None = "ArduPilot Ready"
+    spool_up_s: float = 2.0
+    needs_ekf_origin: bool = True
+    param_requirements: tuple[ParamRequirement, ...] = (
+        ParamRequirement(
+            "GUID_OPTIONS",
+            _thrust_is_thrust,
+            "bit 3 (value 8) must be set, so that SET_ATTITUDE_TARGET thrust is thrust and "
+            "not a climb rate (firmware_params/sav-ardupilot.parm sets GUID_OPTIONS 8)",
+        ),
+    )
+    streams: tuple[StreamRequest, ...] = (
+        *_LOOP_STREAMS,
+        StreamRequest(245, 5.0),  # EXTENDED_SYS_STATE
+        StreamRequest(1, 2.0),  # SYS_STATUS (pre-arm check bit, battery)
+        StreamRequest(30, 10.0),  # ATTITUDE: what log viewers plot
+    )
+    GUIDED_NOGPS = 20
+    _MODES: ClassVar[dict[int, str]] = {
+        0: "STABILIZE", 1: "ACRO", 2: "ALT_HOLD", 3: "AUTO", 4: "GUIDED", 5: "LOITER",
+        6: "RTL", 7: "CIRCLE", 9: "LAND", 11: "DRIFT", 13: "SPORT", 14: "FLIP",
+        15: "AUTOTUNE", 16: "POSHOLD", 17: "BRAKE", 18: "THROW", 19: "AVOID_ADSB",
+        20: "GUIDED_NOGPS", 21: "SMART_RTL", 22: "FLOWHOLD", 23: "FOLLOW", 24: "ZIGZAG",
+        25: "SYSTEMID", 26: "AUTOROTATE", 27: "AUTO_RTL",
+    }  # fmt: skip
+
+    def is_offboard(self, custom_mode: int) -> bool:
+        return custom_mode == self.GUIDED_NOGPS
+
+    def offboard_mode(self) -> ModeCommand:
+        return ModeCommand(float(MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(self.GUIDED_NOGPS), 0.0)
+
+    def mode_name(self, custom_mode: int) -> str:
+        return self._MODES.get(custom_mode, f"MODE{custom_mode}")
+
+    def decode_param(self, value: float, param_type: int) -> float:
+        return float(decode(value, param_type_of(param_type), ParamEncoding.C_CAST))
+
+    def encode_param(self, value: float, param_type: int) -> float:
+        return encode(value, param_type_of(param_type), ParamEncoding.C_CAST)
+
+
 def flavour_for(autopilot: int) -> Flavour:
     """The flavour of a heartbeat's ``autopilot`` field; raises ValueError if unsupported."""
     if autopilot == MAV_AUTOPILOT_PX4:
         return Px4Flavour()
-    raise ValueError(f"autopilot {autopilot} is not supported (PX4 is {MAV_AUTOPILOT_PX4})")
+    if autopilot == MAV_AUTOPILOT_ARDUPILOTMEGA:
+        return ArduPilotFlavour()
+    raise ValueError(
+        f"autopilot {autopilot} is not supported (PX4 is {MAV_AUTOPILOT_PX4}, ArduPilot "
+        f"{MAV_AUTOPILOT_ARDUPILOTMEGA})"
+    )

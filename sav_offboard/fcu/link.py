@@ -26,11 +26,18 @@ mavlink = mavutil.mavlink
 log = logging.getLogger(__name__)
 
 MAV_COMP_ID_AUTOPILOT1 = 1
+MAV_SYS_STATUS_PREARM_CHECK = 0x10000000
 _OFFSET_WINDOW_S = 10.0
+_TEXTS_KEPT = 200
 
 
 class FcuError(RuntimeError):
     """A command or request the flight controller did not answer or refused."""
+
+
+class FcuSetupError(FcuError):
+    """The flight controller is set up so that the daemon must not fly it (a parameter,
+    the wrong autopilot): the message names what and how to fix it."""
 
 
 @dataclass
@@ -65,6 +72,17 @@ class VehicleTelemetry:
         hb = self.heartbeat
         return None if hb is None else int(hb.value.custom_mode)
 
+    @property
+    def prearm_ok(self) -> bool:
+        """The autopilot's own pre-arm checks pass (SYS_STATUS's PREARM_CHECK health bit;
+        True when it does not report the bit, False before any SYS_STATUS)."""
+        st = self.sys_status
+        if st is None:
+            return False
+        if not st.value.onboard_control_sensors_present & MAV_SYS_STATUS_PREARM_CHECK:
+            return True
+        return bool(st.value.onboard_control_sensors_health & MAV_SYS_STATUS_PREARM_CHECK)
+
 
 class FcuLink:
     """A MAVLink connection to one flight controller.
@@ -95,7 +113,10 @@ class FcuLink:
         self._offset_candidate_s = math.inf
         self._offset_window_start_s = -math.inf
         self._last_stamp_s = -math.inf
-        """When the newest message from the FCU arrived (the link's clock), s."""
+        self.fcu_time_s = -math.inf
+        """The newest FCU time stamp seen (s since its boot), from streams and TIMESYNC."""
+        self.texts_seen: set[str] = set()
+        """Every STATUSTEXT seen (the first few hundred)."""
         self.connection = MavConnection(
             url,
             self._handle,
@@ -184,7 +205,12 @@ class FcuLink:
         elif mtype == "STATUSTEXT":
             text = str(msg.text).rstrip("\0")
             tel.statustext = [*tel.statustext[-19:], text]
+            if len(self.texts_seen) < _TEXTS_KEPT:
+                self.texts_seen.add(text)
             log.info("fcu: %s", text)
+        elif mtype == "TIMESYNC":
+            if msg.tc1 > 0:  # the answer to ours: tc1 is the FCU's time, ns
+                self.fcu_time_s = max(self.fcu_time_s, msg.tc1 * 1e-9)
         elif mtype == "COMMAND_ACK":
             fut = self._ack_waiters.get(int(msg.command))
             if fut is None or fut.done():
@@ -213,6 +239,9 @@ class FcuLink:
             self.clock_offset_s = None
             self._offset_candidate_s = math.inf
         self._last_stamp_s = t_fcu_s
+        self.fcu_time_s = t_fcu_s if t_fcu_s < self.fcu_time_s - 1.0 else max(
+            self.fcu_time_s, t_fcu_s
+        )
         offset = arrival_s - t_fcu_s
         if offset < self._offset_candidate_s:
             self._offset_candidate_s = offset
@@ -272,6 +301,17 @@ class FcuLink:
             float(roll_rad),
             float(pitch_rad),
             float(yaw_rad),
+        )
+
+    def send_timesync(self, now_s: float) -> None:
+        """A TIMESYNC request (tc1 0, ts1 our time in ns); the FCU answers with its time."""
+        self.mav.timesync_send(0, int(now_s * 1e9) if math.isfinite(now_s) else 0)
+
+    def send_ekf_origin(self, lat_deg: float, lon_deg: float, alt_m: float) -> None:
+        """SET_GPS_GLOBAL_ORIGIN: where the EKF's local frame is on the globe (WGS84 deg,
+        AMSL m); an EKF without GPS needs it to use external navigation."""
+        self.mav.set_gps_global_origin_send(
+            self.target_system, round(lat_deg * 1e7), round(lon_deg * 1e7), round(alt_m * 1e3)
         )
 
     def send_command(self, command: int, *params: float) -> None:

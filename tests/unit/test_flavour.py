@@ -4,7 +4,13 @@ import struct
 
 import pytest
 
-from sav_offboard.fcu.flavour import MAV_AUTOPILOT_PX4, Px4Flavour, flavour_for
+from sav_offboard.fcu.flavour import (
+    MAV_AUTOPILOT_ARDUPILOTMEGA,
+    MAV_AUTOPILOT_PX4,
+    ArduPilotFlavour,
+    Px4Flavour,
+    flavour_for,
+)
 
 
 def test_px4_offboard_is_main_mode_6_in_bits_16_to_23() -> None:
@@ -35,3 +41,37 @@ def test_unknown_autopilot_is_refused_by_name() -> None:
     assert flavour_for(MAV_AUTOPILOT_PX4).name == "px4"
     with pytest.raises(ValueError, match="autopilot 8"):
         flavour_for(8)
+
+
+def test_ardupilot_flies_in_guided_nogps_by_copter_mode_number() -> None:
+    ap = flavour_for(MAV_AUTOPILOT_ARDUPILOTMEGA)
+    assert isinstance(ap, ArduPilotFlavour)
+    assert ap.is_offboard(20) and not ap.is_offboard(4)  # GUIDED_NOGPS, not GUIDED
+    assert ap.mode_name(20) == "GUIDED_NOGPS" and ap.mode_name(9) == "LAND"
+    assert ap.mode_name(99) == "MODE99"
+    cmd = ap.offboard_mode()
+    assert (cmd.param1, cmd.param2, cmd.param3) == (1.0, 20.0, 0.0)
+    assert ap.hover_thrust_param == "MOT_THST_HOVER" and ap.ready_text == "ArduPilot Ready"
+
+
+@pytest.mark.parametrize(("value", "ptype"), [(3, 6), (8, 2), (-7, 4), (123456, 6)])
+def test_ardupilot_integers_travel_as_float_values(value: int, ptype: int) -> None:
+    ap = ArduPilotFlavour()
+    assert ap.encode_param(value, ptype) == float(value)  # C cast, never the bytes
+    assert ap.decode_param(float(value), ptype) == value
+
+
+@pytest.mark.parametrize(("guid_options", "ok"), [(0, False), (8, True), (9, True), (7, False),
+                                                  (12, True)])  # fmt: skip
+def test_ardupilot_needs_guid_options_bit_3(guid_options: int, ok: bool) -> None:
+    (req,) = ArduPilotFlavour().param_requirements
+    assert req.name == "GUID_OPTIONS"
+    assert req.ok(float(guid_options)) is ok
+    assert "8" in req.need
+
+
+def test_both_flavours_ask_for_the_loop_streams() -> None:
+    for flavour in (Px4Flavour(), ArduPilotFlavour()):
+        assert {s.message_id for s in flavour.streams if s.loop} == {31, 105, 32}
+    # ArduPilot streams nothing unasked: SYS_STATUS (pre-arm bit) must be asked for
+    assert 1 in {s.message_id for s in ArduPilotFlavour().streams}

@@ -76,6 +76,9 @@ class World:
     offset_ned: np.ndarray = field(default_factory=lambda: np.zeros(3))
     shutdown: bool = False
     fcu_landing: bool = False
+    prearm_ok_at_s: float = 0.0  # the FCU's own pre-arm checks pass from then on
+    spool_up_s: float = 0.0  # motors idle this long after arming (ArduPilot: 2 s)
+    armed_t_s: float = math.nan
 
     def inputs(self) -> MissionInputs:
         age = 0.01 if self.mocap_lost_at_s is None else self.t_s - self.mocap_lost_at_s + 0.01
@@ -86,6 +89,8 @@ class World:
             gripper_pressure_kpa=self.pressure_kpa, gripper_applied_us=self.applied_us,
             gripper_failed_us=self.failed_us, solver_ok=self.solver_ok, d_ned=self.observed_d(),
             shutdown_requested=self.shutdown, yaw_rad=0.0,
+            fcu_prearm_ok=self.t_s >= self.prearm_ok_at_s,
+            spooling=self.armed and self.t_s - self.armed_t_s < self.spool_up_s,
         )  # fmt: skip
 
     def observed_d(self) -> np.ndarray | None:
@@ -101,8 +106,9 @@ class World:
         t_next = self.t_s + DT_S
         if out.request_offboard and self.accepts_offboard:
             self.in_offboard = True
-        if out.request_arm and self.accepts_arm and self.in_offboard:
+        if out.request_arm and self.accepts_arm and self.in_offboard and not self.armed:
             self.armed = True
+            self.armed_t_s = self.t_s
         if out.request_disarm and (self.accepts_disarm or out.force_disarm):
             self.armed = False
         if out.request_land_fcu:
@@ -313,6 +319,23 @@ def test_preflight_waits_for_every_check_then_times_out() -> None:
     assert events(outs) == [F.PREFLIGHT_TIMEOUT]
     assert outs[-1].t_s == pytest.approx(GRASP.preflight.timeout_s, abs=DT_S)
     assert all(o.command_mode is CommandMode.NONE for o in outs)
+
+
+def test_preflight_waits_for_the_fcus_own_prearm_checks() -> None:
+    world = World(prearm_ok_at_s=20.0)  # ArduPilot: ~23 s after boot with ARMING_CHECK 1
+    outs, _ = fly(GRASP, world)
+    assert "FCU pre-arm checks" in outs[0].waiting_for
+    assert first(outs, S.ARMING).t_s >= 20.0 + GRASP.preflight.settle_s - DT_S
+    assert states(outs) == NOMINAL_GRASP
+
+
+def test_take_off_waits_for_the_motors_to_spin_up() -> None:
+    world = World(spool_up_s=2.0)
+    outs, w = fly(HOVER, world)
+    assert first(outs, S.TAKEOFF).t_s - w.armed_t_s == pytest.approx(2.0, abs=2 * DT_S)
+    spool = [o for o in outs if o.state is S.ARMING and o.t_s >= w.armed_t_s]
+    assert spool and all(o.command_mode is CommandMode.IDLE for o in spool)
+    assert not any(o.request_arm for o in spool[1:])
 
 
 def test_preflight_waits_for_the_gripper_to_open() -> None:
