@@ -499,14 +499,18 @@ class Daemon:
         wanted: list[tuple[str, int, tuple[float, ...]]] = []
         if out.request_offboard:
             m = flavour.offboard_mode()
-            wanted.append(("offboard", MAV_CMD_DO_SET_MODE, (m.param1, m.param2, m.param3)))
+            wanted.append(("offboard", MAV_CMD_DO_SET_MODE, m.params))
         if out.request_arm:
             wanted.append(("arm", MAV_CMD_COMPONENT_ARM_DISARM, (1.0,)))
         if out.request_disarm:
             force = flavour.force_disarm_magic if out.force_disarm else 0.0
             wanted.append(("disarm", MAV_CMD_COMPONENT_ARM_DISARM, (0.0, force)))
         if out.request_land_fcu:
-            wanted.append(("land", MAV_CMD_NAV_LAND, ()))
+            land = flavour.land_mode
+            if land is None:
+                wanted.append(("land", MAV_CMD_NAV_LAND, ()))
+            else:
+                wanted.append(("land", MAV_CMD_DO_SET_MODE, land.params))
         now = self.clock.now()  # the loop's clock: the same pace in simulation
         for name, command, params in wanted:
             if now - self._request_sent_s.get(name, -math.inf) < _REQUEST_RETRY_S:

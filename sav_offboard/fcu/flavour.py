@@ -28,6 +28,10 @@ class ModeCommand:
     param2: float
     param3: float
 
+    @property
+    def params(self) -> tuple[float, float, float]:
+        return (self.param1, self.param2, self.param3)
+
 
 @dataclass(frozen=True)
 class ParamRequirement:
@@ -72,6 +76,8 @@ class Flavour(Protocol):
     """Its EKF needs SET_GPS_GLOBAL_ORIGIN before it uses external navigation (no GPS)."""
     param_requirements: tuple[ParamRequirement, ...]
     streams: tuple[StreamRequest, ...]
+    land_mode: ModeCommand | None
+    """The DO_SET_MODE of the autopilot's own landing (None: MAV_CMD_NAV_LAND)."""
 
     def is_offboard(self, custom_mode: int) -> bool:
         """True when the heartbeat's custom mode is the one the daemon flies in."""
@@ -107,6 +113,7 @@ class Px4Flavour:
     param_requirements: tuple[ParamRequirement, ...] = ()
     # EXTENDED_SYS_STATE 5 Hz; SYS_STATUS and the rest at PX4's onboard defaults
     streams: tuple[StreamRequest, ...] = (*_LOOP_STREAMS, StreamRequest(245, 5.0))
+    land_mode: ModeCommand | None = None  # NAV_LAND: AUTO.LAND
     MAIN_OFFBOARD = 6
     _MAIN: ClassVar[dict[int, str]] = {
         1: "MANUAL",
@@ -184,6 +191,8 @@ class ArduPilotFlavour:
         StreamRequest(30, 10.0),  # ATTITUDE: what log viewers plot
     )
     GUIDED_NOGPS = 20
+    LAND = 9
+    land_mode: ModeCommand | None = ModeCommand(float(MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), 9.0, 0.0)
     _MODES: ClassVar[dict[int, str]] = {
         0: "STABILIZE", 1: "ACRO", 2: "ALT_HOLD", 3: "AUTO", 4: "GUIDED", 5: "LOITER",
         6: "RTL", 7: "CIRCLE", 9: "LAND", 11: "DRIFT", 13: "SPORT", 14: "FLIP",
