@@ -1,7 +1,7 @@
 """``sav-offboard``: run the daemon, fly the built-in SITL, plot a flight log.
 
     sav-offboard [--config FILE] [--controller dompc|nmpc|pid]     # on the vehicle
-    sav-offboard --sitl [--scenario NAME] [--fast] [--summary-json FILE]
+    sav-offboard --sitl [--scenario NAME] [--autopilot px4|ardupilot] [--fast]
     sav-offboard plot LOG_DIR [-o OUT_DIR]
     sav-offboard experiment NAME [--trials N] [--seed S] [--jobs J] [--out DIR]
 
@@ -59,6 +59,12 @@ def sitl_mission_overlays() -> dict[str, Any]:
     return data
 
 
+def _free_tcp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
 def _free_udp_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
@@ -71,6 +77,7 @@ def sitl_config(
     workdir: Path,
     ports: dict[str, int],
     mission: str | None = None,
+    autopilot: str = "px4",
 ) -> dict[str, Any]:
     """The daemon's configuration (as a dict) for flying the SITL in ``scenario``.
 
@@ -89,8 +96,14 @@ def sitl_config(
         data = _deep_merge(data, overlays[scenario])
     if scenario not in overlays and not Path(scenario).is_file():
         raise ConfigError("--scenario", f"unknown scenario {scenario!r} (known: {known})")
+    # PX4 SITL sends its onboard link to us over UDP; ArduPilot SITL serves TCP
+    fcu_url = (
+        f"tcp:127.0.0.1:{ports['tcp']}"
+        if autopilot == "ardupilot"
+        else f"udpin:127.0.0.1:{ports['onboard']}"
+    )
     wiring: dict[str, Any] = {
-        "fcu": {"url": f"udpin:127.0.0.1:{ports['onboard']}"},
+        "fcu": {"url": fcu_url, "autopilot": autopilot},
         "mocap": {"url": f"udpin:127.0.0.1:{ports['mocap']}"},
         "gripper": {"port": str(workdir / "gripper")},
         "log": {"dir": str(workdir / "logs")},
@@ -116,8 +129,19 @@ def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any
     return data
 
 
+def shipped_param_file(autopilot: str) -> Path:
+    """The SAV's parameter file for ``autopilot`` (px4 | ardupilot), as installed."""
+    name = "sav-ardupilot.parm" if autopilot == "ardupilot" else "sav-px4.params"
+    return Path(str(resources.files("sav_offboard").joinpath("firmware_params", name)))
+
+
 def start_sitl(
-    scenario: str, workdir: Path, ports: dict[str, int], fast: bool, seed: int | None
+    scenario: str,
+    workdir: Path,
+    ports: dict[str, int],
+    fast: bool,
+    seed: int | None,
+    autopilot: str = "px4",
 ) -> subprocess.Popen[bytes]:
     """Start ``python -m sitl`` aimed at the daemon's ports; returns the process."""
     cmd = [
@@ -132,6 +156,11 @@ def start_sitl(
         # grasp events and object poses at exit (SAV_SITL_RESULT_JSON names another file)
         "--result-json", os.environ.get("SAV_SITL_RESULT_JSON", str(workdir / "sitl-result.json")),
     ]  # fmt: skip
+    if autopilot == "ardupilot":
+        # a vehicle set up with the shipped parameters (as `sav-params upload` leaves it),
+        # like ArduPilot SITL's --defaults
+        cmd += ["--autopilot", "ardupilot", "--tcp-port", str(ports["tcp"]),
+                "--defaults", str(shipped_param_file("ardupilot"))]  # fmt: skip
     if fast:
         cmd.append("--lockstep")
     if seed is not None:
@@ -182,14 +211,19 @@ async def fly_sitl(args: argparse.Namespace) -> dict[str, Any]:
     """Start the SITL, fly the scenario's mission with the daemon, return the summary."""
     workdir = Path(tempfile.mkdtemp(prefix="sav-sitl-"))
     ports = {name: _free_udp_port() for name in ("onboard", "gcs", "mocap")}
+    ports["tcp"] = _free_tcp_port()
     if not args.fast:
         ports["gcs"] = 14550  # a ground station (QGroundControl) listening sees it live
-    data = sitl_config(args.scenario, args.controller, workdir, ports, args.mission)
+    data = sitl_config(
+        args.scenario, args.controller, workdir, ports, args.mission, args.autopilot
+    )
     if args.log_dir is not None:
         data["log"]["dir"] = str(args.log_dir)
     data = apply_overrides(data, args.set)
     config = parse_config(data, f"<sitl {args.scenario}>")
-    proc = start_sitl(args.scenario, workdir, ports, fast=args.fast, seed=args.seed)
+    proc = start_sitl(
+        args.scenario, workdir, ports, fast=args.fast, seed=args.seed, autopilot=args.autopilot
+    )
     status = _StatusLine()
     try:
         await _wait_for_path(workdir / "gripper", 20.0, proc)
@@ -233,6 +267,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--sitl", action="store_true", help="fly the built-in simulator")
     p.add_argument("--scenario", default="grasp-sphere", help="SITL scenario (with --sitl)")
     p.add_argument("--seed", type=int, default=None, help="SITL seed (with --sitl)")
+    p.add_argument("--autopilot", choices=("px4", "ardupilot"), default="px4",
+                   help="the SITL's flight controller (with --sitl): PX4 over UDP, or "
+                        "ArduCopter over TCP with firmware_params/sav-ardupilot.parm")
     p.add_argument("--mission", default=None, metavar="NAME",
                    help="fly this shipped scenario's mission (with --sitl; default: the "
                         "scenario's own), e.g. for a scenario file derived from it")
