@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
+import errno
 import json
 import logging
 import math
@@ -34,6 +35,7 @@ from sav_offboard.config import ConfigFileError, default_config_text, load_confi
 from sav_offboard.daemon import Daemon, DaemonOptions
 from sav_offboard.errors import ConfigError
 from sav_offboard.fcu.link import FcuSetupError
+from sav_offboard.mavconn import LinkError
 
 log = logging.getLogger("sav_offboard")
 
@@ -207,8 +209,27 @@ async def _run_daemon(daemon: Daemon) -> dict[str, Any]:
     return await daemon.run()
 
 
+class _PortTaken(RuntimeError):
+    """A port picked as free was taken (by a parallel flight) before it was bound."""
+
+
+_PORT_ATTEMPTS = 3
+
+
 async def fly_sitl(args: argparse.Namespace) -> dict[str, Any]:
-    """Start the SITL, fly the scenario's mission with the daemon, return the summary."""
+    """Start the SITL, fly the scenario's mission with the daemon, return the summary.
+
+    Ports are picked free and bound a moment later: a flight started in parallel may take
+    one in between, and then the flight starts again on new ports."""
+    for attempt in range(1, _PORT_ATTEMPTS + 1):
+        try:
+            return await _fly_sitl_once(args)
+        except _PortTaken as exc:
+            log.warning("%s (attempt %d of %d)", exc, attempt, _PORT_ATTEMPTS)
+    raise RuntimeError(f"no free ports in {_PORT_ATTEMPTS} attempts")
+
+
+async def _fly_sitl_once(args: argparse.Namespace) -> dict[str, Any]:
     workdir = Path(tempfile.mkdtemp(prefix="sav-sitl-"))
     ports = {name: _free_udp_port() for name in ("onboard", "gcs", "mocap")}
     ports["tcp"] = _free_tcp_port()
@@ -221,13 +242,28 @@ async def fly_sitl(args: argparse.Namespace) -> dict[str, Any]:
         data["log"]["dir"] = str(args.log_dir)
     data = apply_overrides(data, args.set)
     config = parse_config(data, f"<sitl {args.scenario}>")
+    status = _StatusLine()
+    daemon = Daemon(config, DaemonOptions(fast=args.fast, status=status))
+    try:
+        # bound before the simulator sends to them (a TCP link is opened by run())
+        daemon.open_listening_links()
+    except LinkError as exc:
+        daemon.close_links()
+        if isinstance(exc.__cause__, OSError) and exc.__cause__.errno == errno.EADDRINUSE:
+            raise _PortTaken(str(exc)) from exc
+        raise
     proc = start_sitl(
         args.scenario, workdir, ports, fast=args.fast, seed=args.seed, autopilot=args.autopilot
     )
-    status = _StatusLine()
     try:
-        await _wait_for_path(workdir / "gripper", 20.0, proc)
-        daemon = Daemon(config, DaemonOptions(fast=args.fast, status=status))
+        try:
+            await _wait_for_path(workdir / "gripper", 20.0, proc)
+        except RuntimeError as exc:
+            daemon.close_links()
+            log_text = (workdir / "sitl.log").read_text(errors="replace")
+            if "Address already in use" in log_text:
+                raise _PortTaken(f"the simulator's port was taken: {exc}") from exc
+            raise RuntimeError(f"{exc}\n{log_text}") from exc
         summary = await _run_daemon(daemon)
     finally:
         status.end()

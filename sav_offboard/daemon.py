@@ -402,6 +402,7 @@ class Daemon:
                 # Everything of this step has arrived: read it all before deciding.
                 self.fcu.connection.read_available()
                 self.mocap.connection.read_available()
+                self.gripper.read_available()
             self._tick(now, jitter)
             self._tick_done.set()
             if self._finished:
@@ -435,9 +436,12 @@ class Daemon:
         apply_d = self.use_observer and out.observer_on and est is not None
         d_ned = est.d_ned if apply_d and est is not None else np.zeros(3)
         cmd, ref_sample = self._command(out, state, d_ned, now)
+        self._requests(out)
+        self._gripper(out)
         if self.options.fast and now - self._heartbeat_s >= 1.0:
             self._heartbeat_s = now
             self.fcu.send_heartbeat()
+        # The step token last: everything of this tick reaches a lock-step simulator first.
         if cmd is not None:
             self.fcu.send_attitude_target(int(now * 1e3), cmd.q_ned_frd, cmd.thrust_norm)
         elif self.options.fast:
@@ -445,8 +449,6 @@ class Daemon:
             # (one step token per tick, never two).
             self._send_timesync(now)
         self._last_command = cmd if cmd is not None else self._last_command
-        self._requests(out)
-        self._gripper(out)
         if out.failsafe is not None:
             log.warning("failsafe: %s", out.failsafe.value)
             self.stats.add_failsafe(out.failsafe.name)
@@ -533,14 +535,22 @@ class Daemon:
         want = out.gripper_pwm_us
         if self._gripper_busy or want in (self._gripper_applied_us, self._gripper_failed_us):
             return
+        try:
+            # written now, before this tick's step token: a lock-step simulator reads it
+            # in this step on every run
+            answer = self.gripper.send_pwm(want)
+        except GripperError as exc:
+            log.warning("gripper: PWM %d failed: %s", want, exc)
+            self._gripper_failed_us = want
+            return
         self._gripper_busy = True
-        task = asyncio.create_task(self._set_gripper(want))
+        task = asyncio.create_task(self._wait_gripper(want, answer))
         self._request_tasks.add(task)
         task.add_done_callback(self._request_tasks.discard)
 
-    async def _set_gripper(self, us: int) -> None:
+    async def _wait_gripper(self, us: int, answer: asyncio.Future[None]) -> None:
         try:
-            await self.gripper.set_pwm(us)
+            await self.gripper.wait_answer(us, answer)
         except GripperError as exc:
             log.warning("gripper: PWM %d failed: %s", us, exc)
             self._gripper_failed_us = us
@@ -589,14 +599,29 @@ class Daemon:
         self._shutdown = True
 
     # -- run -------------------------------------------------------------------------------
+    def open_listening_links(self) -> None:
+        """Bind the links that listen (``udpin``) now, before their peers send: the FCU's
+        and the mocap's. Call from the running loop; ``run()`` opens the rest."""
+        for link in (self.fcu, self.mocap):
+            conn = link.connection
+            if not conn.is_open and conn.url.startswith("udpin:"):
+                link.open()
+
+    def close_links(self) -> None:
+        """Close the FCU and mocap links (when ``run()`` will not be called)."""
+        self.fcu.close()
+        self.mocap.close()
+
     async def run(self) -> dict[str, Any]:
         """Fly the mission; returns the summary. Shutdown (land, close) is in ``finally``."""
         cfg = self.config
         wall0 = time.monotonic()
         if cfg.log.enabled:
             self.flight_log = FlightLog.create(cfg.log.dir, time.time())
-        self.fcu.open()
-        self.mocap.open()
+        if not self.fcu.connection.is_open:
+            self.fcu.open()
+        if not self.mocap.connection.is_open:
+            self.mocap.open()
         await self.gripper.start()
         tasks = [asyncio.create_task(self._log_loop(), name="log")]
         if not self.options.fast:

@@ -165,34 +165,49 @@ class GripperLink:
         link is down or lost meanwhile, and ValueError for a width outside 500..2500 us.
         Commands are sent one at a time, in call order.
         """
+        async with self._command_lock:
+            await self.wait_answer(us, self.send_pwm(us))
+
+    def send_pwm(self, us: int) -> asyncio.Future[None]:
+        """Write ``PWM <us>`` now (not at the loop's next turn); the future completes with
+        the answer. One command at a time: the caller awaits it (``wait_answer``) before
+        the next. Raises GripperError when the link is down or the write fails."""
         if isinstance(us, bool) or not isinstance(us, int):
             raise ValueError(f"pulse width must be an integer in us, got {us!r}")
         if not PWM_MIN_US <= us <= PWM_MAX_US:
             raise ValueError(f"pulse width {us} us outside [{PWM_MIN_US}, {PWM_MAX_US}]")
-        async with self._command_lock:
-            ser = self._serial
-            if ser is None:
-                raise GripperError(f"gripper link down ({self.last_error or 'not open'})")
-            future: asyncio.Future[None] = asyncio.get_running_loop().create_future()
-            self._pending = (us, future)
-            try:
-                line = f"PWM {us}\n".encode("ascii")
-                try:
-                    written = ser.write(line)
-                except (serial.SerialException, OSError) as exc:
-                    self._drop(f"write failed: {exc}")
-                    raise GripperError(f"PWM {us}: write failed ({exc})") from exc
-                if written != len(line):
-                    raise GripperError(f"PWM {us}: the controller is not reading (tx full)")
-                try:
-                    await asyncio.wait_for(asyncio.shield(future), self.timeout_s)
-                except TimeoutError:
-                    self.stats.timeouts += 1
-                    raise GripperError(f"PWM {us}: no answer within {self.timeout_s:g} s") from None
-            finally:
+        ser = self._serial
+        if ser is None:
+            raise GripperError(f"gripper link down ({self.last_error or 'not open'})")
+        future: asyncio.Future[None] = asyncio.get_running_loop().create_future()
+        line = f"PWM {us}\n".encode("ascii")
+        try:
+            written = ser.write(line)
+        except (serial.SerialException, OSError) as exc:
+            self._drop(f"write failed: {exc}")
+            raise GripperError(f"PWM {us}: write failed ({exc})") from exc
+        if written != len(line):
+            raise GripperError(f"PWM {us}: the controller is not reading (tx full)")
+        self._pending = (us, future)
+        return future
+
+    async def wait_answer(self, us: int, future: asyncio.Future[None]) -> None:
+        """Wait for the answer to ``send_pwm(us)``; GripperError on ERR or timeout."""
+        try:
+            await asyncio.wait_for(asyncio.shield(future), self.timeout_s)
+        except TimeoutError:
+            self.stats.timeouts += 1
+            raise GripperError(f"PWM {us}: no answer within {self.timeout_s:g} s") from None
+        finally:
+            if self._pending is not None and self._pending[1] is future:
                 self._pending = None
-                if not future.done():
-                    future.cancel()
+            if not future.done():
+                future.cancel()
+
+    def read_available(self) -> None:
+        """Read and handle what has arrived now (lock-step simulation reads at each tick,
+        so that a line is seen at the same step on every run)."""
+        self._on_readable()
 
     def latest_status(self) -> GripperStatus | None:
         """The newest status line with its age, or None if none arrived since start."""

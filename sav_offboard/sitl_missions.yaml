@@ -42,9 +42,11 @@ circle-257g:
     reference: {circle_center_ne_m: [0.0, 0.0], circle_radius_m: 1.8, circle_speed_m_s: 2.0,
                 circle_altitude_m: 1.0, circle_laps: 3.0}
 payload-634g:
-  # 337 g + 257 g on a 1.002 kg vehicle: d_z reaches about g * 0.594 / 1.596 = 3.7 m/s^2
-  # plus the thrust model's error at 60 % more thrust, past the authors' 4 m/s^2 clamp.
-  control: {observer: {<<: *sitl_observer, d_limit_m_s2: 6.0}}
+  # 337 g + 257 g on a 1.002 kg vehicle. The observer's model has the vehicle's mass m, so
+  # it settles at g * dm / m = 5.8 m/s^2 for the 594 g (not g * dm / (m + dm) = 3.7), plus
+  # the thrust model's error at 60 % more thrust: past the authors' 4 m/s^2 clamp, and at
+  # 6 the estimate sat on the clamp and the vehicle hung 5-11 cm low.
+  control: {observer: {<<: *sitl_observer, d_limit_m_s2: 8.0}}
   mission: {kind: hover, hover: {duration_s: 70.0}}
 grasp-tube:
   control: {observer: *sitl_observer}
