@@ -358,9 +358,12 @@ class Daemon:
         if mode is CommandMode.NONE:
             return None, None
         yaw = quat_to_euler(state.q_ned_frd)[2] if state is not None else 0.0
+        flavour = self.fcu.flavour
+        idle_norm = self.config.control.idle_thrust_norm
+        if flavour is not None and flavour.idle_thrust_norm is not None:
+            idle_norm = flavour.idle_thrust_norm
         idle = AttitudeThrustCommand(
-            0.0, 0.0, yaw, self.config.control.idle_thrust_norm,
-            self.config.control.idle_thrust_norm / self.hover_thrust_norm * GRAVITY_M_S2,
+            0.0, 0.0, yaw, idle_norm, idle_norm / self.hover_thrust_norm * GRAVITY_M_S2
         )
         if mode is CommandMode.IDLE:
             return idle, None

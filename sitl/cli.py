@@ -1,13 +1,22 @@
-"""``sav-sitl``: the built-in simulator as a PX4-like vehicle on UDP.
+"""``sav-sitl``: the built-in simulator as a PX4-like (or ArduCopter-like) vehicle.
 
-    sav-sitl [--scenario NAME|PATH] [--seed N] [--lockstep | --speed X] [--bind HOST]
+    sav-sitl [--autopilot px4|ardupilot] [--scenario NAME|PATH] [--seed N]
+             [--lockstep | --speed X] [--bind HOST]
              [--onboard-target HOST:PORT] [--gcs-target HOST:PORT]
-             [--mocap-target HOST:PORT] [--gripper-link PATH] [--duration S]
+             [--mocap-target HOST:PORT] [--tcp-port PORT] [--no-wait]
+             [--defaults FILE.parm ...] [--gripper-link PATH] [--duration S]
              [--result-json PATH] [-v]
 
 It prints its ports and the gripper's serial port, then runs until Ctrl-C or the
-duration (sim seconds). With ``--result-json`` (or ``$SAV_SITL_RESULT_JSON``, for a
-simulator started by another program) it writes, at exit, what happened to the objects:
+duration (sim seconds). With ``--autopilot ardupilot`` it is an ArduCopter: MAVLink on
+TCP 5760 as well (SERIAL0, like ArduPilot SITL; ``--tcp-port 0`` picks a free port,
+-1 none), and, like ArduPilot SITL, it boots only when the first client connects (on
+TCP, or with a first datagram on a UDP link); ``--no-wait`` boots at once (needed when
+the only client listens on UDP and waits to be sent to, as pymavlink's ``udpin`` does).
+``--defaults`` loads ArduPilot .parm files over the parameter defaults.
+
+With ``--result-json`` (or ``$SAV_SITL_RESULT_JSON``, for a simulator started by another
+program) it writes, at exit, what happened to the objects:
 
     {"scenario": str, "seed": int, "t_end_s": float,
      "events": [{"t_s", "object", "outcome", "reason", "probability", "detail"}, ...],
@@ -31,9 +40,11 @@ from types import FrameType
 from typing import Any
 
 from sitl.scenario import ScenarioError, load_scenario, scenario_names
-from sitl.sim import SimConfig, SimError, Simulator, parse_hostport
+from sitl.sim import AUTOPILOTS, SimConfig, SimError, Simulator, parse_hostport
 
 RESULT_ENV = "SAV_SITL_RESULT_JSON"
+ARDUPILOT_TCP_PORT = 5760
+"""ArduPilot SITL's SERIAL0."""
 
 
 def _hostport(text: str) -> tuple[str, int]:
@@ -47,8 +58,11 @@ def build_parser() -> argparse.ArgumentParser:
     """The command-line interface."""
     p = argparse.ArgumentParser(
         prog="sav-sitl",
-        description="Soft Aerial Vehicle SITL: a PX4-like quadrotor on MAVLink/UDP.",
+        description="Soft Aerial Vehicle SITL: a PX4-like or ArduCopter-like quadrotor on "
+                    "MAVLink (UDP, and TCP for ArduPilot).",
     )
+    p.add_argument("--autopilot", choices=AUTOPILOTS, default="px4",
+                   help="flight controller personality (default px4)")
     p.add_argument("--scenario", default="default",
                    help=f"scenario name ({', '.join(scenario_names())}) or YAML path")
     p.add_argument("--seed", type=int, default=None, help="override the scenario's seed")
@@ -66,6 +80,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--onboard-target", type=_hostport, default=("127.0.0.1", 14540))
     p.add_argument("--gcs-target", type=_hostport, default=("127.0.0.1", 14550))
     p.add_argument("--mocap-target", type=_hostport, default=("127.0.0.1", 14560))
+    p.add_argument("--tcp-port", type=int, default=None,
+                   help="MAVLink TCP port (0: any free one, -1: none; default 5760 with "
+                        "--autopilot ardupilot, none with px4)")
+    p.add_argument("--no-wait", action="store_true",
+                   help="boot at once instead of on the first client (ArduPilot)")
+    p.add_argument("--defaults", action="append", default=[], metavar="FILE.parm",
+                   help="ArduPilot parameter defaults file (repeatable; ArduPilot only)")
     p.add_argument("--gripper-link", default=None, help="symlink to create to the gripper pty")
     p.add_argument("--no-gripper", action="store_true", help="no gripper serial port")
     p.add_argument("--duration", type=float, default=None, help="stop after S sim seconds")
@@ -106,13 +127,19 @@ def main(argv: Sequence[str] | None = None) -> int:
                         stream=sys.stderr)
     try:
         scenario = load_scenario(args.scenario)
+        tcp_port = args.tcp_port
+        if tcp_port is None and args.autopilot == "ardupilot":
+            tcp_port = ARDUPILOT_TCP_PORT
+        if tcp_port is not None and tcp_port < 0:
+            tcp_port = None
         cfg = SimConfig(
             bind_host=args.bind, onboard_port=args.onboard_port, gcs_port=args.gcs_port,
             mocap_port=args.mocap_port, onboard_target=args.onboard_target,
             gcs_target=args.gcs_target, mocap_target=args.mocap_target,
             lockstep=args.lockstep, speed=args.speed, step_s=args.step,
             duration_s=args.duration, seed=args.seed, gripper=not args.no_gripper,
-            gripper_link=args.gripper_link,
+            gripper_link=args.gripper_link, autopilot=args.autopilot, tcp_port=tcp_port,
+            wait_for_client=not args.no_wait, defaults=tuple(args.defaults),
         )
         sim = Simulator(scenario, cfg)
     except (ScenarioError, SimError, ValueError) as e:
@@ -121,7 +148,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     ports = sim.ports
     mode = "lock-step" if cfg.lockstep else f"{cfg.speed:g}x real time"
-    print(f"sav-sitl: scenario {scenario.name} (seed {scenario.seed}), {mode}", flush=True)
+    print(f"sav-sitl: {cfg.autopilot}, scenario {scenario.name} (seed {scenario.seed}), "
+          f"{mode}", flush=True)
+    if "tcp" in ports:
+        wait = ", boots on the first client" if not sim.booted else ""
+        print(f"  serial0       tcp {cfg.bind_host}:{ports['tcp']}{wait}", flush=True)
     print(f"  onboard link  udp {cfg.bind_host}:{ports['onboard']} -> "
           f"{cfg.onboard_target[0]}:{cfg.onboard_target[1]}", flush=True)
     if cfg.gcs_target is not None:

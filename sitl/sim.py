@@ -23,7 +23,18 @@ Time modes:
   between two setpoints takes effect at the same sim time in every run: same seed and
   same client => same flight. The gripper's serial port is read at the same points.
 
-All time stamps sent (time_boot_ms, time_usec, TIMESYNC) are sim time.
+All time stamps sent (time_boot_ms, time_usec, TIMESYNC) are sim time (ArduPilot's: time
+since its own boot).
+
+Personalities (``SimConfig.autopilot``): "px4" (``sitl.px4``) or "ardupilot"
+(``sitl.ardupilot``, an ArduCopter). A TCP link (``tcp_port``; ArduPilot SITL serves
+SERIAL0 on 5760) is a listening socket: several clients may be connected at once, each
+with its own stream parser, all getting what the link sends; a client leaving is
+survived, and the link's message rates stay. An ArduCopter with ``wait_for_client``
+(ArduPilot SITL's default) runs nothing, and sim time does not start, until the first
+client connects on TCP or a first datagram arrives on a UDP link. In lock-step,
+messages from a TCP stream count one by one (a token ends a wait, the messages after it
+wait for the next), so how the kernel splits the stream does not change a run.
 """
 
 from __future__ import annotations
@@ -37,11 +48,17 @@ import selectors
 import socket
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mav
 
+from sitl.ardupilot.fcu import ArduCopterFcu
+from sitl.ardupilot.params import ApParamError
+from sitl.ardupilot.parm import ParmFileError
+from sitl.ardupilot.vehicle import build_ardupilot
 from sitl.gripper_device import GripperDevice, GripperModel
 from sitl.mocap_model import MocapModel, MocapSample
 from sitl.objects import GraspEvent, GraspWorld
@@ -49,7 +66,6 @@ from sitl.payload import PayloadSchedule
 from sitl.plant import Plant
 from sitl.px4.face import FaceConfig, MavlinkFace
 from sitl.px4.fcu import FcuConfig, Px4Fcu
-from sitl.px4.modes import NavState
 from sitl.px4.params import SIH_QUADX_AIRFRAME, ParamTable
 from sitl.px4.sensors import SensorNoise
 from sitl.px4.streams import LinkMode, MsgId
@@ -72,6 +88,10 @@ def is_step_token(msg: mav.MAVLink_message) -> bool:
     return name in SETPOINT_TYPES or (name == "TIMESYNC" and msg.tc1 == 0)
 
 Address = tuple[str, int]
+
+AUTOPILOTS = ("px4", "ardupilot")
+TCP_BUFFER_MAX = 1 << 22
+"""Bytes a TCP client may leave unread before the oldest are dropped."""
 
 
 class SimError(RuntimeError):
@@ -98,6 +118,10 @@ class SimConfig:
     seed: overrides the scenario's seed. gripper_link: symlink to create to the pty.
     mocap_ids: (system, component) the mocap source sends as.
     first_heartbeat_s: sim time of the first heartbeat (a real PX4 needs about 1.7 s).
+    autopilot: "px4" or "ardupilot". tcp_port: the TCP link's port (None: none; ArduPilot
+    SITL uses 5760). wait_for_client: ArduPilot with a TCP link starts nothing (sim time
+    included) until a first client connects (or a datagram arrives on a UDP link). defaults:
+    ArduPilot .parm files applied over the parameter defaults, in order (ArduPilot only).
     """
 
     bind_host: str = "127.0.0.1"
@@ -116,8 +140,17 @@ class SimConfig:
     gripper_link: str | None = None
     mocap_ids: tuple[int, int] = (1, 197)
     first_heartbeat_s: float = 0.0
+    autopilot: str = "px4"
+    tcp_port: int | None = None
+    wait_for_client: bool = True
+    defaults: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
+        if self.autopilot not in AUTOPILOTS:
+            raise ValueError(f"autopilot must be one of {', '.join(AUTOPILOTS)}, "
+                             f"got {self.autopilot!r}")
+        if self.defaults and self.autopilot != "ardupilot":
+            raise ValueError("defaults (.parm files) are for the ArduPilot personality")
         if not self.speed > 0.0 or not math.isfinite(self.speed):
             raise ValueError(f"speed must be > 0, got {self.speed}")
         if not self.step_s >= PHYSICS_DT_S:
@@ -136,11 +169,14 @@ class SimStats:
     send_errors: int = 0
     mocap_out: int = 0
     setpoints: int = 0
+    tcp_clients: int = 0
     bad_by_link: dict[str, int] = field(default_factory=dict)
 
 
 class _Link:
     """One UDP MAVLink endpoint: socket, encoder, per-datagram decoder, peer."""
+
+    tcp = False
 
     def __init__(self, name: str, sock: socket.socket, target: Address | None,
                  ids: tuple[int, int]) -> None:
@@ -172,6 +208,78 @@ class _Link:
         self.enc.seq = (self.enc.seq + 1) % 256
         return bytes(b)
 
+    @property
+    def has_peer(self) -> bool:
+        """Whether there is anyone to send to."""
+        return self.peer is not None
+
+    def send(self, data: bytes) -> None:
+        """Send one datagram to the peer (OSError passes through)."""
+        if self.peer is not None:
+            self.sock.sendto(data, self.peer)
+
+
+class _TcpClient:
+    """One connected TCP client: its socket, stream parser and unsent bytes."""
+
+    def __init__(self, sock: socket.socket, addr: Address) -> None:
+        self.sock = sock
+        self.addr = addr
+        self.dec = mav.MAVLink(None)
+        self.dec.robust_parsing = True
+        self.out = bytearray()
+
+    def flush(self) -> None:
+        """Send what the socket takes now (OSError passes through)."""
+        while self.out:
+            try:
+                n = self.sock.send(self.out)
+            except (BlockingIOError, InterruptedError):
+                break
+            del self.out[:n]
+
+
+class _TcpLink:
+    """A listening MAVLink TCP port (ArduPilot SITL's SERIAL0): what it sends goes to
+    every connected client; each client's bytes are parsed as one stream."""
+
+    tcp = True
+
+    def __init__(self, name: str, sock: socket.socket, ids: tuple[int, int]) -> None:
+        self.name = name
+        self.sock = sock
+        self.enc = mav.MAVLink(None, srcSystem=ids[0], srcComponent=ids[1])
+        self.clients: list[_TcpClient] = []
+
+    def encode(self, msg: mav.MAVLink_message) -> bytes:
+        b = msg.pack(self.enc)
+        self.enc.seq = (self.enc.seq + 1) % 256
+        return bytes(b)
+
+    @property
+    def has_peer(self) -> bool:
+        """Whether a client is connected."""
+        return bool(self.clients)
+
+    def send(self, data: bytes) -> None:
+        """Queue ``data`` for every client and send what goes; a client whose socket
+        fails is dropped, one that does not read loses the oldest bytes."""
+        for c in list(self.clients):
+            c.out += data
+            if len(c.out) > TCP_BUFFER_MAX:
+                del c.out[: len(c.out) - TCP_BUFFER_MAX]
+            try:
+                c.flush()
+            except OSError:
+                self.drop(c)
+
+    def drop(self, client: _TcpClient) -> None:
+        """Forget a client (it left or its socket failed)."""
+        if client in self.clients:
+            self.clients.remove(client)
+        with contextlib.suppress(OSError):
+            client.sock.close()
+
 
 def sensor_noise_of(scenario: Scenario) -> SensorNoise:
     """The flight controller's sensor errors from the scenario's IMU noise section."""
@@ -197,16 +305,31 @@ class Simulator:
         self.scenario = sc = scenario
         p0 = tuple(float(x) for x in sc.start_p_ned)
         self.plant = Plant(sc.vehicle, sc.env, sc.rng("plant"), p0, sc.start_yaw_rad)
-        self.params = ParamTable(overrides={**SIH_QUADX_AIRFRAME, **dict(sc.fcu)})
-        self.fcu = Px4Fcu(
-            self.params, sc.rng("fcu"), FcuConfig(sensor_noise=sensor_noise_of(sc)),
-            start_p_ned=p0, start_yaw_rad=sc.start_yaw_rad,  # type: ignore[arg-type]
-        )
-        self.face = MavlinkFace(
-            self.fcu,
-            FaceConfig(links=(LinkMode.ONBOARD, LinkMode.NORMAL),
-                       first_heartbeat_s=cfg.first_heartbeat_s),
-        )
+        self.fcu: Any
+        self.face: Any
+        self.params: Any
+        if cfg.autopilot == "ardupilot":
+            # Links in order: onboard UDP (SERIAL2, the companion's port), ground-station
+            # UDP (SERIAL1), TCP (SERIAL0).
+            serials = (2, 1, 0) if cfg.tcp_port is not None else (2, 1)
+            try:
+                self.params, self.fcu, self.face = build_ardupilot(
+                    sc.fcu, sc.rng("fcu"), sensor_noise_of(sc), p0,  # type: ignore[arg-type]
+                    sc.start_yaw_rad, serials, cfg.defaults,
+                )
+            except (ApParamError, ParmFileError, OSError) as e:
+                raise SimError(str(e)) from e
+        else:
+            self.params = ParamTable(overrides={**SIH_QUADX_AIRFRAME, **dict(sc.fcu)})
+            self.fcu = Px4Fcu(
+                self.params, sc.rng("fcu"), FcuConfig(sensor_noise=sensor_noise_of(sc)),
+                start_p_ned=p0, start_yaw_rad=sc.start_yaw_rad,  # type: ignore[arg-type]
+            )
+            modes: tuple[LinkMode, ...] = (LinkMode.ONBOARD, LinkMode.NORMAL)
+            if cfg.tcp_port is not None:
+                modes = (*modes, LinkMode.NORMAL)
+            self.face = MavlinkFace(
+                self.fcu, FaceConfig(links=modes, first_heartbeat_s=cfg.first_heartbeat_s))
         self.mocap = MocapModel(sc.noise.mocap, sc.rng("mocap"))
         self._mocap_rate = sc.noise.mocap.rate_hz
         self._mocap_next_s = 0.0
@@ -228,7 +351,9 @@ class Simulator:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._error: BaseException | None = None
-        self._links: list[_Link] = []
+        self._links: list[_Link | _TcpLink] = []
+        self._tcp: _TcpLink | None = None
+        self._pending: deque[tuple[int, mav.MAVLink_message]] = deque()
         self._mocap_sock: socket.socket | None = None
         self._mocap_enc = mav.MAVLink(None, srcSystem=cfg.mocap_ids[0],
                                       srcComponent=cfg.mocap_ids[1])
@@ -238,20 +363,26 @@ class Simulator:
         except BaseException:
             self.close()
             raise
-        self._last_nav: NavState | None = None
-        self._last_armed = False
+        self.booted = not (cfg.autopilot == "ardupilot" and self._tcp is not None
+                           and cfg.wait_for_client)
+        """Whether the vehicle has booted (sim time runs); False while it waits for a
+        first client."""
+        self._last_state: tuple[str, bool, bool] | None = None
 
     # -- sockets ------------------------------------------------------------------------
 
-    def _bind(self, port: int) -> socket.socket:
-        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    def _bind(self, port: int, kind: int = socket.SOCK_DGRAM) -> socket.socket:
+        s = socket.socket(socket.AF_INET, kind)
+        if kind == socket.SOCK_STREAM:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
             s.bind((self.config.bind_host, port))
         except OSError as e:
             s.close()
             raise SimError(f"cannot bind {self.config.bind_host}:{port}: {e}") from e
         s.setblocking(False)
-        s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        if kind == socket.SOCK_DGRAM:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
         return s
 
     def _open_sockets(self) -> None:
@@ -260,14 +391,20 @@ class Simulator:
         self._links.append(_Link("onboard", self._bind(cfg.onboard_port), cfg.onboard_target,
                                  ids))
         self._links.append(_Link("gcs", self._bind(cfg.gcs_port), cfg.gcs_target, ids))
+        if cfg.tcp_port is not None:
+            listener = self._bind(cfg.tcp_port, socket.SOCK_STREAM)
+            listener.listen(4)
+            self._tcp = _TcpLink("tcp", listener, ids)
+            self._links.append(self._tcp)
         for i, link in enumerate(self._links):
-            self._sel.register(link.sock, selectors.EVENT_READ, i)
+            self._sel.register(link.sock, selectors.EVENT_READ, ("listen" if link.tcp else
+                                                                "udp", i, None))
         self._mocap_sock = self._bind(cfg.mocap_port)
-        self._sel.register(self._mocap_sock, selectors.EVENT_READ, -1)
+        self._sel.register(self._mocap_sock, selectors.EVENT_READ, ("mocap", -1, None))
 
     @property
     def ports(self) -> dict[str, int]:
-        """Bound local ports: onboard, gcs, mocap."""
+        """Bound local ports: onboard, gcs, mocap, and tcp when there is a TCP link."""
         out = {link.name: link.sock.getsockname()[1] for link in self._links}
         if self._mocap_sock is not None:
             out["mocap"] = self._mocap_sock.getsockname()[1]
@@ -286,10 +423,16 @@ class Simulator:
     def close(self) -> None:
         """Close sockets and the pty (idempotent)."""
         for link in self._links:
+            if isinstance(link, _TcpLink):
+                for c in list(link.clients):
+                    with contextlib.suppress(KeyError, ValueError):
+                        self._sel.unregister(c.sock)
+                    link.drop(c)
             with contextlib.suppress(KeyError, ValueError):
                 self._sel.unregister(link.sock)
             link.sock.close()
         self._links = []
+        self._tcp = None
         if self._mocap_sock is not None:
             with contextlib.suppress(KeyError, ValueError):
                 self._sel.unregister(self._mocap_sock)
@@ -303,6 +446,8 @@ class Simulator:
     def run(self) -> None:
         """Run until ``stop()``, the duration, or an error; closes everything at the end."""
         try:
+            if not self.booted and not self._wait_for_boot():
+                return
             if self.config.lockstep:
                 self._run_lockstep()
             else:
@@ -346,6 +491,24 @@ class Simulator:
     def _done(self) -> bool:
         d = self.config.duration_s
         return self._stop.is_set() or (d is not None and self.t_s >= d - 1e-9)
+
+    def _wait_for_boot(self) -> bool:
+        """Block until a first client: a TCP connection, or a datagram on a UDP link
+        (left unread for the loop to handle at t = 0). False if stopped first."""
+        log.info("waiting for a first client (TCP port %d) before booting",
+                 self.ports.get("tcp", 0))
+        while not self._stop.is_set():
+            for key, _ in self._sel.select(0.1):
+                kind, _idx, _ = key.data
+                if kind == "listen":
+                    self._accept()
+                    self.booted = True
+                elif kind == "udp":
+                    self.booted = True
+            if self.booted:
+                log.info("first client: booting")
+                return True
+        return False
 
     def _run_realtime(self) -> None:
         speed = self.config.speed
@@ -409,9 +572,11 @@ class Simulator:
             fcu.battery_v = bat.voltage_v
             fcu.battery_a = bat.current_a
             fcu.battery_remaining = bat.remaining
+            if isinstance(fcu, ArduCopterFcu):
+                fcu.battery_mah = bat.consumed_mah
             self._motor = fcu.control_step(
                 self._k * PHYSICS_DT_S, CONTROL_EVERY_TICKS * PHYSICS_DT_S,
-                p_ned, v_ned, q_ned_frd, w_frd,  # type: ignore[arg-type]
+                p_ned, v_ned, q_ned_frd, w_frd,
                 plant.specific_force_frd_floats,
             )
             self._log_changes()
@@ -429,15 +594,23 @@ class Simulator:
             self.gripper.poll(t)
         self.stats.ticks += 1
 
+    def _state(self) -> tuple[str, bool, bool]:
+        """(mode name, armed, in a failsafe) of the flight controller."""
+        fcu = self.fcu
+        if isinstance(fcu, ArduCopterFcu):
+            return fcu.mode.label, fcu.armed, fcu.failsafe.any
+        c = fcu.commander
+        return c.nav_state.value, c.armed, c.failsafe
+
     def _log_changes(self) -> None:
         if not log.isEnabledFor(logging.INFO):
             return
-        c = self.fcu.commander
-        if c.nav_state is not self._last_nav or c.armed != self._last_armed:
-            log.info("t=%.3f mode %s %s%s", self.t_s, c.nav_state.value,
-                     "armed" if c.armed else "disarmed", " FAILSAFE" if c.failsafe else "")
-            self._last_nav = c.nav_state
-            self._last_armed = c.armed
+        state = self._state()
+        last = self._last_state
+        if last is None or state[:2] != last[:2]:
+            log.info("t=%.3f mode %s %s%s", self.t_s, state[0],
+                     "armed" if state[1] else "disarmed", " FAILSAFE" if state[2] else "")
+            self._last_state = state
 
     def _flush(self, streams: bool) -> None:
         """Send what the flight controller has to say now (replies; streams if asked)."""
@@ -451,11 +624,10 @@ class Simulator:
             if info and idx == 0 and msg.get_type() == "STATUSTEXT":
                 log.info("t=%.3f STATUSTEXT %s", self.t_s, msg.text)
             link = links[idx]
-            peer = link.peer
-            if peer is None:
+            if not link.has_peer:
                 continue
             try:
-                link.sock.sendto(link.encode(msg), peer)
+                link.send(link.encode(msg))
                 stats.messages_out += 1
             except OSError:
                 stats.send_errors += 1
@@ -466,9 +638,9 @@ class Simulator:
         if msg is None:
             return
         for link in self._links:
-            if link.peer is not None:
+            if link.has_peer:
                 with contextlib.suppress(OSError):
-                    link.sock.sendto(link.encode(msg), link.peer)
+                    link.send(link.encode(msg))
 
     def _send_mocap(self, s: MocapSample, t_s: float) -> None:
         target = self.config.mocap_target
@@ -514,23 +686,32 @@ class Simulator:
     # -- receiving ----------------------------------------------------------------------
 
     def _read_network(self, timeout_s: float) -> bool:
-        """Wait up to ``timeout_s`` for datagrams and handle all that are there.
+        """Wait up to ``timeout_s`` for input and handle all that is there.
         Returns whether a setpoint arrived."""
         got = False
         for key, _ in self._sel.select(timeout_s):
-            idx = key.data
+            kind, idx, client = key.data
+            if kind == "tcp":
+                self._recv_tcp(idx, client)
+                continue
+            if kind == "listen":
+                self._accept()
+                continue
             while True:
                 r = self._recv_one(idx)
                 if r is None:
                     break
                 got = got or r
-        return got
+        return self._handle_pending(stop_at_token=False) or got
 
     def _read_until_setpoint(self) -> bool:
-        """Lock-step wait: handle datagrams in arrival order until a step token (True) or
+        """Lock-step wait: handle input in arrival order until a step token (True) or
         a stop request (False); what follows the token waits for the next stop. With no
         token for LOCKSTEP_STALL_S of wall time, it advances anyway, one step per step
         of wall time (the client went quiet: the FCU must still act on its own)."""
+        if self._handle_pending(stop_at_token=True):
+            self._stalled = False
+            return True
         waited_from = time.monotonic()
         stalled = self._stalled
         beacon_s = waited_from  # the heartbeat of this time step went out already
@@ -552,7 +733,16 @@ class Simulator:
                          self.t_s, LOCKSTEP_STALL_S)
                 return True
             for key, _ in self._sel.select(self.config.step_s if stalled else 0.1):
-                idx = key.data
+                kind, idx, client = key.data
+                if kind == "listen":
+                    self._accept()
+                    continue
+                if kind == "tcp":
+                    self._recv_tcp(idx, client)
+                    if self._handle_pending(stop_at_token=True):
+                        self._stalled = False
+                        return True
+                    continue
                 while True:
                     r = self._recv_one(idx)
                     if r is None:
@@ -561,6 +751,75 @@ class Simulator:
                         self._stalled = False
                         return True
         return False
+
+    def _accept(self) -> None:
+        """Take a new TCP client (a second one may join; each has its own parser)."""
+        tcp = self._tcp
+        if tcp is None:
+            return
+        try:
+            sock, addr = tcp.sock.accept()
+        except (BlockingIOError, InterruptedError):
+            return
+        except OSError:
+            return
+        sock.setblocking(False)
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        client = _TcpClient(sock, (addr[0], addr[1]))
+        tcp.clients.append(client)
+        self._sel.register(sock, selectors.EVENT_READ, ("tcp", self._links.index(tcp), client))
+        self.stats.tcp_clients += 1
+        log.info("t=%.3f TCP client %s:%d connected", self.t_s, addr[0], addr[1])
+
+    def _recv_tcp(self, idx: int, client: _TcpClient) -> None:
+        """Read what a TCP client sent; complete messages join the pending queue (one
+        stream parser per client, so a message may span reads)."""
+        tcp = self._tcp
+        if tcp is None:
+            return
+        try:
+            data = client.sock.recv(65536)
+        except (BlockingIOError, InterruptedError):
+            return
+        except OSError:
+            data = b""
+        if not data:
+            with contextlib.suppress(KeyError, ValueError):
+                self._sel.unregister(client.sock)
+            tcp.drop(client)
+            log.info("t=%.3f TCP client %s:%d left", self.t_s, *client.addr)
+            return
+        try:
+            msgs = client.dec.parse_buffer(data) or []
+        except Exception:  # pymavlink raises assorted errors on garbage
+            msgs = []
+            client.dec = mav.MAVLink(None)
+            client.dec.robust_parsing = True
+        st = self.stats
+        for m in msgs:
+            if isinstance(m, mav.MAVLink_bad_data):
+                st.bad_by_link[tcp.name] = st.bad_by_link.get(tcp.name, 0) + 1
+                continue
+            if isinstance(m, mav.MAVLink_unknown):
+                continue
+            self._pending.append((idx, m))
+
+    def _handle_pending(self, stop_at_token: bool) -> bool:
+        """Handle queued stream messages in order; with ``stop_at_token``, stop after the
+        first step token. Returns whether a token was handled."""
+        got = False
+        pending = self._pending
+        while pending:
+            idx, m = pending.popleft()
+            self.stats.messages_in += 1
+            self.face.receive(idx, m, self.t_s)
+            if is_step_token(m):
+                self.stats.setpoints += 1
+                got = True
+            self._flush(streams=False)
+            if got and stop_at_token:
+                break
+        return got
 
     def _recv_one(self, idx: int) -> bool | None:
         """Read and handle one datagram from link ``idx`` (-1: mocap socket).
@@ -578,6 +837,7 @@ class Simulator:
         if idx >= len(self._links):
             return None
         link = self._links[idx]
+        assert isinstance(link, _Link)
         try:
             data, addr = link.sock.recvfrom(65535)
         except (BlockingIOError, InterruptedError):

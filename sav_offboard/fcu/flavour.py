@@ -78,6 +78,9 @@ class Flavour(Protocol):
     streams: tuple[StreamRequest, ...]
     land_mode: ModeCommand | None
     """The DO_SET_MODE of the autopilot's own landing (None: MAV_CMD_NAV_LAND)."""
+    idle_thrust_norm: float | None
+    """Thrust of the idle setpoints on the ground, normalised (None: the config's
+    ``control.idle_thrust_norm``)."""
 
     def is_offboard(self, custom_mode: int) -> bool:
         """True when the heartbeat's custom mode is the one the daemon flies in."""
@@ -114,6 +117,7 @@ class Px4Flavour:
     # EXTENDED_SYS_STATE 5 Hz; SYS_STATUS and the rest at PX4's onboard defaults
     streams: tuple[StreamRequest, ...] = (*_LOOP_STREAMS, StreamRequest(245, 5.0))
     land_mode: ModeCommand | None = None  # NAV_LAND: AUTO.LAND
+    idle_thrust_norm: float | None = None
     MAIN_OFFBOARD = 6
     _MAIN: ClassVar[dict[int, str]] = {
         1: "MANUAL",
@@ -174,7 +178,9 @@ class ArduPilotFlavour:
     hover_thrust_param: str = "MOT_THST_HOVER"
     force_disarm_magic: float = 21196.0
     ready_text: str | None = "ArduPilot Ready"
-    spool_up_s: float = 2.0
+    spool_up_s: float = 2.5  # ARMING_DELAY 2 s with the motors stopped, then MOT_SPOOL_TIME
+    # ArduCopter's land detector counts only zero throttle as "on the ground"
+    idle_thrust_norm: float | None = 0.0
     needs_ekf_origin: bool = True
     param_requirements: tuple[ParamRequirement, ...] = (
         ParamRequirement(
@@ -182,6 +188,13 @@ class ArduPilotFlavour:
             _thrust_is_thrust,
             "bit 3 (value 8) must be set, so that SET_ATTITUDE_TARGET thrust is thrust and "
             "not a climb rate (firmware_params/sav-ardupilot.parm sets GUID_OPTIONS 8)",
+        ),
+        ParamRequirement(
+            "ATC_ANGLE_BOOST",
+            lambda value: value == 0,
+            "must be 0: the daemon's thrust is the collective along the tilted body axis, "
+            "and angle boost would divide it by cos(tilt) again "
+            "(firmware_params/sav-ardupilot.parm sets ATC_ANGLE_BOOST 0)",
         ),
     )
     streams: tuple[StreamRequest, ...] = (

@@ -120,13 +120,38 @@ class Estimator:
 
     def configure(self, params: ParamTable) -> None:
         """Read the EKF2_* / SYS_HAS_* parameters that shape the estimate."""
-        self._ev_ctrl = params.get_int("EKF2_EV_CTRL")
-        self._hgt_ref = params.get_int("EKF2_HGT_REF")
-        self._evp_noise = params.get("EKF2_EVP_NOISE")
-        self._evv_noise = params.get("EKF2_EVV_NOISE")
-        self._eva_noise = params.get("EKF2_EVA_NOISE")
-        self._gps = bool(params.get_int("EKF2_GPS_CTRL") & 1) and params.get_int("SYS_HAS_GPS") > 0
-        self._baro = params.get_int("EKF2_BARO_CTRL") > 0 and params.get_int("SYS_HAS_BARO") > 0
+        self.configure_fusion(
+            ev_ctrl=params.get_int("EKF2_EV_CTRL"),
+            hgt_ref=params.get_int("EKF2_HGT_REF"),
+            evp_noise_m=params.get("EKF2_EVP_NOISE"),
+            evv_noise_m_s=params.get("EKF2_EVV_NOISE"),
+            eva_noise_rad=params.get("EKF2_EVA_NOISE"),
+            gps=bool(params.get_int("EKF2_GPS_CTRL") & 1) and params.get_int("SYS_HAS_GPS") > 0,
+            baro=params.get_int("EKF2_BARO_CTRL") > 0 and params.get_int("SYS_HAS_BARO") > 0,
+        )
+
+    def configure_fusion(
+        self,
+        *,
+        ev_ctrl: int,
+        hgt_ref: int,
+        evp_noise_m: float,
+        evv_noise_m_s: float,
+        eva_noise_rad: float,
+        gps: bool,
+        baro: bool,
+    ) -> None:
+        """Set the aiding sources directly (any autopilot's parameters mapped to EKF2's
+        terms): ev_ctrl as EKF2_EV_CTRL (bit 0 horizontal position, 1 vertical position,
+        2 velocity, 3 yaw), hgt_ref as EKF2_HGT_REF (3: vision), vision noises (m, m/s,
+        rad; the follow time constants, s), and whether GPS and the barometer aid."""
+        self._ev_ctrl = int(ev_ctrl)
+        self._hgt_ref = int(hgt_ref)
+        self._evp_noise = float(evp_noise_m)
+        self._evv_noise = float(evv_noise_m_s)
+        self._eva_noise = float(eva_noise_rad)
+        self._gps = bool(gps)
+        self._baro = bool(baro)
 
     def on_vision(self, sample: VisionSample) -> None:
         """Queue an external-vision sample for fusion at the next update."""

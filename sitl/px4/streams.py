@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import enum
 import math
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 
 
 class MsgId(enum.IntEnum):
@@ -90,14 +90,31 @@ class IntervalResult(enum.Enum):
 
 
 class StreamTable:
-    """Intervals (s; 0 = off) and due times of one link's streams."""
+    """Intervals (s; 0 = off) and due times of one link's streams.
 
-    def __init__(self, mode: LinkMode) -> None:
+    ``mode`` picks PX4's defaults for the streams of ``MsgId``. Another autopilot passes
+    its own ``rates_hz`` (message id -> default rate, Hz; ids absent are off) and the
+    ``ids`` it can stream; ``fixed_heartbeat`` False lets SET_MESSAGE_INTERVAL change the
+    heartbeat too (ArduPilot allows it, PX4 does not).
+    """
+
+    def __init__(
+        self,
+        mode: LinkMode | None = LinkMode.ONBOARD,
+        rates_hz: Mapping[int, float] | None = None,
+        ids: Iterable[int] | None = None,
+        fixed_heartbeat: bool = True,
+    ) -> None:
         self.mode = mode
+        defaults: Mapping[int, float] = (
+            rates_hz if rates_hz is not None
+            else {int(k): v for k, v in DEFAULTS[mode or LinkMode.ONBOARD].items()})
+        self._defaults = defaults
+        self._fixed_heartbeat = fixed_heartbeat
         self._interval: dict[int, float] = {}
         self._next: dict[int, float] = {}
-        for mid in MsgId:
-            self._set_rate(int(mid), DEFAULTS[mode].get(mid, 0.0), 0.0)
+        for mid in (ids if ids is not None else MsgId):
+            self._set_rate(int(mid), defaults.get(mid, 0.0), 0.0)
         self._next_min = min(self._next.values(), default=float("inf"))
 
     def _set_rate(self, mid: int, rate_hz: float, t_s: float) -> None:
@@ -119,14 +136,14 @@ class StreamTable:
 
     def set_interval(self, msg_id: int, interval_us: float, t_s: float) -> IntervalResult:
         """MAV_CMD_SET_MESSAGE_INTERVAL: -1 off, 0 default rate, > 0 interval in us."""
-        if msg_id == MsgId.HEARTBEAT:
+        if msg_id == MsgId.HEARTBEAT and self._fixed_heartbeat:
             return IntervalResult.HEARTBEAT
         if msg_id not in self._interval:
             return IntervalResult.UNKNOWN
         if interval_us < -0.5:
             rate = 0.0
         elif interval_us < 0.5:
-            rate = DEFAULTS[self.mode].get(MsgId(msg_id), 0.0)
+            rate = self._defaults.get(msg_id, 0.0)
         else:
             rate = 1e6 / interval_us
         self._set_rate(msg_id, rate, t_s)

@@ -58,13 +58,14 @@ def outcomes(result: dict[str, Any]) -> list[str]:
 
 
 @pytest.mark.integration
+@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
 @pytest.mark.parametrize(("scenario", "name"), [
     ("grasp-tube", "tube"), ("grasp-sphere", "sphere"), ("grasp-bottle", "bottle"),
 ])  # fmt: skip
 def test_object_is_grasped_carried_and_released_and_the_daemon_agrees(
-    tmp_path: Path, scenario: str, name: str
+    tmp_path: Path, scenario: str, name: str, autopilot: str
 ) -> None:
-    s, r = fly(tmp_path, scenario)
+    s, r = fly(tmp_path, scenario, "--autopilot", autopilot)
     assert s["_exit"] == 0, s["_output"]
     assert (r["scenario"], r["seed"]) == (scenario, SEED)
     # the simulator: one attempt that held, then the release (the gripper opened)

@@ -186,3 +186,161 @@ def arm_offboard(p: Pilot) -> None:
     p.command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1)
     ack = p.ack_for(MAV.MAV_CMD_COMPONENT_ARM_DISARM)
     assert ack.result == MAV.MAV_RESULT_ACCEPTED, ack
+
+
+# -- ArduPilot personality ------------------------------------------------------------
+
+
+@contextmanager
+def running_ap_sim(
+    scenario: str = "hover", transport: str = "tcp", connect: bool = True, **config: Any
+) -> Iterator[tuple[Simulator, Any]]:
+    """An ArduCopter simulator on ephemeral ports in a thread and a pymavlink client:
+    over TCP (the simulator boots when it connects; ``connect`` False: no client yet,
+    None is yielded), or over UDP on the onboard link (booted at once, as with
+    ``--no-wait``). Yields (sim, client); lock-step by default."""
+    base: dict[str, Any] = dict(
+        onboard_port=0, gcs_port=0, mocap_port=0, gcs_target=None, mocap_target=None,
+        gripper=False, autopilot="ardupilot", tcp_port=0, lockstep=True,
+    )
+    udp = None
+    if transport == "udp":
+        udp = client(source_system=255, source_component=190)
+        base.update(onboard_target=("127.0.0.1", client_port(udp)), wait_for_client=False)
+    else:
+        base.update(onboard_target=("127.0.0.1", 9))
+    base.update(config)
+    sim = Simulator(load_scenario(scenario), SimConfig(**base))
+    sim.start()
+    conn = udp
+    try:
+        if udp is not None:
+            # A udpin client can only send once it has heard from the vehicle.
+            assert udp.recv_match(type="HEARTBEAT", blocking=True, timeout=WALL_TIMEOUT_S)
+        if conn is None and connect:
+            conn = mavutil.mavlink_connection(
+                f"tcp:127.0.0.1:{sim.ports['tcp']}", source_system=255,
+                source_component=190, autoreconnect=False)
+        yield sim, conn
+    finally:
+        sim.stop()
+        if conn is not None:
+            conn.close()
+
+
+@dataclass
+class ApPilot:
+    """Drives a lock-step ArduCopter simulator from a pymavlink client.
+
+    Each ``step`` sends a TIMESYNC request (a step token, 10 ms) and reads everything up
+    to its reply, which carries the FCU's time. With ``thrust`` set it first sends a
+    SET_ATTITUDE_TARGET (another token): such a step is 20 ms, a 50 Hz setpoint stream.
+    """
+
+    conn: Any
+    q: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
+    thrust: float | None = None
+    type_mask: int = 7
+    log: list[Any] = field(default_factory=list)
+    latest: dict[str, Any] = field(default_factory=dict)
+    t_s: float = 0.0
+    _n: int = 0
+
+    def _recv(self, deadline: float) -> Any:
+        while True:
+            m = self.conn.recv_msg()
+            if m is not None:
+                if m.get_type() == "BAD_DATA":
+                    continue
+                self.log.append(m)
+                self.latest[m.get_type()] = m
+                return m
+            if time.monotonic() > deadline:
+                raise TimeoutError("no answer from the simulator")
+            self.conn.select(0.05)
+
+    def step(self, n: int = 1) -> None:
+        """``n`` steps (see the class docstring)."""
+        for _ in range(n):
+            if self.thrust is not None:
+                self.conn.mav.set_attitude_target_send(
+                    0, 1, 1, self.type_mask, list(self.q), 0.0, 0.0, 0.0, self.thrust)
+            self._n += 1
+            self.conn.mav.timesync_send(0, self._n)
+            deadline = time.monotonic() + WALL_TIMEOUT_S
+            while True:
+                m = self._recv(deadline)
+                if m.get_type() == "TIMESYNC" and m.tc1 != 0 and m.ts1 == self._n:
+                    self.t_s = m.tc1 * 1e-9
+                    break
+
+    def run_until(self, pred: Callable[[ApPilot], bool], max_steps: int,
+                  each: Callable[[ApPilot], None] | None = None) -> int:
+        """Step until ``pred(self)``; returns the steps taken (AssertionError past max)."""
+        for i in range(max_steps):
+            if pred(self):
+                return i
+            if each is not None:
+                each(self)
+            self.step()
+        raise AssertionError(f"condition not reached in {max_steps} steps (t={self.t_s:.3f} s)")
+
+    def run_for(self, seconds: float, each: Callable[[ApPilot], None] | None = None) -> None:
+        """Step for ``seconds`` of FCU time."""
+        if self._n == 0:
+            self.step()  # learn the time first
+        end = self.t_s + seconds - 1e-6
+        self.run_until(lambda p: p.t_s >= end, int(seconds * 200) + 10, each)
+
+    def command(self, command: int, *params: float) -> None:
+        """A COMMAND_LONG to the vehicle (1/1)."""
+        p = list(params) + [0.0] * (7 - len(params))
+        self.conn.mav.command_long_send(1, 1, command, 0, *p)
+
+    def ack(self, command: int, *params: float) -> Any:
+        """Send a command and step until its COMMAND_ACK; returns the ack."""
+        start = len(self.log)
+        self.command(command, *params)
+        self.run_until(lambda p: any(m.get_type() == "COMMAND_ACK" and m.command == command
+                                     for m in p.log[start:]), 20)
+        return [m for m in self.log[start:] if m.get_type() == "COMMAND_ACK"
+                and m.command == command][-1]
+
+    def texts(self, start: int = 0) -> list[str]:
+        """STATUSTEXTs received since log index ``start``."""
+        return [m.text for m in self.log[start:] if m.get_type() == "STATUSTEXT"]
+
+    def wait_ready(self, since: int = 0) -> None:
+        """Step until "ArduPilot Ready" (received after log index ``since``)."""
+        self.run_until(lambda p: "ArduPilot Ready" in p.texts(since), 400)
+
+    def set_param(self, name: str, value: float) -> Any:
+        """PARAM_SET (type REAL32, which ArduPilot ignores) and step until the echo."""
+        start = len(self.log)
+        self.conn.mav.param_set_send(1, 1, name.encode(), value, MAV.MAV_PARAM_TYPE_REAL32)
+        self.run_until(lambda p: any(m.get_type() == "PARAM_VALUE" and m.param_id == name
+                                     for m in p.log[start:]), 20)
+        return [m for m in self.log[start:] if m.get_type() == "PARAM_VALUE"
+                and m.param_id == name][-1]
+
+    def interval(self, msg_id: int, rate_hz: float) -> Any:
+        """SET_MESSAGE_INTERVAL at ``rate_hz`` (0: stop); returns the ack."""
+        us = -1.0 if rate_hz <= 0.0 else 1e6 / rate_hz
+        return self.ack(MAV.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, us)
+
+    def set_mode(self, mode: int) -> Any:
+        """DO_SET_MODE with a copter mode number; returns the ack."""
+        return self.ack(MAV.MAV_CMD_DO_SET_MODE, MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mode)
+
+    @property
+    def heartbeat(self) -> Any:
+        return self.latest.get("HEARTBEAT")
+
+    @property
+    def armed(self) -> bool:
+        hb = self.heartbeat
+        return hb is not None and bool(hb.base_mode & MAV.MAV_MODE_FLAG_SAFETY_ARMED)
+
+
+GUIDED, LAND, GUIDED_NOGPS = 4, 9, 20
+"""ArduCopter mode numbers used by the tests."""

@@ -64,7 +64,7 @@ def test_ardupilot_integers_travel_as_float_values(value: int, ptype: int) -> No
 @pytest.mark.parametrize(("guid_options", "ok"), [(0, False), (8, True), (9, True), (7, False),
                                                   (12, True)])  # fmt: skip
 def test_ardupilot_needs_guid_options_bit_3(guid_options: int, ok: bool) -> None:
-    (req,) = ArduPilotFlavour().param_requirements
+    req = ArduPilotFlavour().param_requirements[0]
     assert req.name == "GUID_OPTIONS"
     assert req.ok(float(guid_options)) is ok
     assert "8" in req.need
@@ -75,3 +75,10 @@ def test_both_flavours_ask_for_the_loop_streams() -> None:
         assert {s.message_id for s in flavour.streams if s.loop} == {31, 105, 32}
     # ArduPilot streams nothing unasked: SYS_STATUS (pre-arm bit) must be asked for
     assert 1 in {s.message_id for s in ArduPilotFlavour().streams}
+
+
+def test_ardupilot_needs_angle_boost_off() -> None:
+    reqs = {r.name: r for r in ArduPilotFlavour().param_requirements}
+    boost = reqs["ATC_ANGLE_BOOST"]
+    assert boost.ok(0.0) and not boost.ok(1.0)
+    assert "cos(tilt)" in boost.need
