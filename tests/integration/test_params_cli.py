@@ -5,10 +5,10 @@ test begins from the same parameter values. The tool listens (``udpin``) where t
 ground-station link sends, as QGroundControl does with a PX4 SITL. Lossy links go
 through ``tests.lossy_relay.LossyRelay``.
 
-The SITL has no ArduPilot personality yet: ``ArduCopterParams`` below stands in for
-ArduCopter's parameter server (C-cast integers, the type of PARAM_SET ignored, echo with
-index 65535, "Param write denied" with the old value for a read-only parameter), as
-protocol.md records a real ArduCopter SITL. Replace it with the SITL once it has one.
+ArduPilot: the shipped ``.parm`` is uploaded to the SITL's ArduCopter personality over
+TCP (C-cast integers). ``ArduCopterParams`` below is a small ArduCopter parameter server
+for what the SITL does not model: read-only parameters ("Param write denied" with the old
+value, PARAM_ERROR on newer builds).
 """
 
 from __future__ import annotations
@@ -451,7 +451,7 @@ def test_lossy_relay_drops_a_seeded_share_and_cuts() -> None:
     assert 0.15 < 1 - len(a) / 300 < 0.35
 
 
-# -- an ArduPilot parameter server (stand-in until the SITL has one) -------------------------
+# -- an ArduPilot parameter server with read-only parameters --------------------------------
 
 
 class ArduCopterParams:
@@ -587,3 +587,73 @@ def test_ardupilot_refusing_a_value_is_reported_and_the_rest_applied(
         else:
             assert "refused: the vehicle echoed another value (120 instead of 1)" in line
         assert ap.values["FORMAT_VERSION"] == 120.0 and ap.values["VISO_TYPE"] == 1.0
+
+
+# -- the SITL's ArduCopter personality over TCP ------------------------------------------------
+
+
+AP_FILE = REPO / "firmware_params" / "sav-ardupilot.parm"
+
+
+def free_tcp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@pytest.fixture
+def arducopter() -> Iterator[str]:
+    """``python -m sitl --autopilot ardupilot`` (real time, ArduCopter's own defaults) on a
+    fresh TCP port; yields the ``--device`` URL. It boots when sav-params connects."""
+    port = free_tcp_port()
+    cmd = [sys.executable, "-m", "sitl", "--autopilot", "ardupilot", "--tcp-port", str(port),
+           "--speed", "1", "--no-gripper", "--duration", "300",
+           "--onboard-port", "0", "--gcs-port", "0",
+           "--onboard-target", f"127.0.0.1:{free_udp_port()}",
+           "--gcs-target", f"127.0.0.1:{free_udp_port()}",
+           "--mocap-target", f"127.0.0.1:{free_udp_port()}"]  # fmt: skip
+    proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 30.0
+        while True:  # listening yet?
+            with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+                if probe.connect_ex(("127.0.0.1", port)) == 0:
+                    break
+            assert proc.poll() is None and time.monotonic() < deadline, "no ArduCopter SITL"
+            time.sleep(0.1)
+        yield f"tcp:127.0.0.1:{port}"
+    finally:
+        proc.terminate()
+        proc.wait(10)
+
+
+def test_the_shipped_ardupilot_file_uploads_to_the_sitls_arducopter_with_c_cast(
+    arducopter: str, tmp_path: Path
+) -> None:
+    backup = tmp_path / "before.parm"
+    r = run(["upload", str(AP_FILE), "--device", arducopter, "--yes", "--backup", str(backup)])
+    assert r.rc == 0, r.err + r.out
+    assert "ArduPilot" in r.err and "integers C cast" in r.err
+    assert ", 0 failed" in r.out
+    before = {e.name: e.value for e in files.load(backup).entries}
+    assert before["GUID_OPTIONS"] == 0 and before["ATC_ANGLE_BOOST"] == 1  # ArduCopter's
+    # the whole file is now on the vehicle: nothing to change, and every value reads back
+    assert run(["diff", str(AP_FILE), "--device", arducopter]).rc == 0
+    out = tmp_path / "vehicle.parm"
+    assert run(["download", "--device", arducopter, "-o", str(out)]).rc == 0
+    got = {e.name: e.value for e in files.load(out).entries}
+    for entry in files.load(AP_FILE).entries:
+        assert got[entry.name] == pytest.approx(entry.value, rel=1e-6), entry.name
+    assert got["SERIAL2_BAUD"] == 921  # an INT32 as its number, not its bit pattern
+    # a plain pymavlink client sees the integer as a float value (C cast)
+    conn = mavutil.mavlink_connection(arducopter, source_system=255)
+    try:
+        conn.wait_heartbeat(timeout=5)
+        conn.mav.param_request_read_send(1, 1, b"GUID_OPTIONS", -1)
+        msg = conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=5)
+        while msg is not None and msg.param_id != "GUID_OPTIONS":
+            msg = conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=5)
+        assert msg is not None
+        assert (msg.param_value, msg.param_index) == (8.0, 65535)
+    finally:
+        conn.close()
