@@ -531,15 +531,18 @@ class Simulator:
     def _run_lockstep(self) -> None:
         step = self.config.step_s
         while not self._done():
+            at_step = self.t_s >= self._horizon_s - 1e-9
+            if at_step and self.gripper is not None:
+                # before this step's streams: a client that reads the pty when the streams
+                # have come sees the gripper's lines of this step on every run
+                self.gripper.poll(self.t_s)
             self._tick_pre()
-            if self.t_s >= self._horizon_s - 1e-9:
-                if self.gripper is not None:
-                    self.gripper.poll(self.t_s)
+            if at_step:
                 if not self._read_until_setpoint():
                     break
                 self._horizon_s = self.t_s + step
                 if self.gripper is not None:
-                    self.gripper.poll(self.t_s)
+                    self.gripper.poll(self.t_s)  # what the client wrote before its token
             self._tick_post()
 
     # -- the tick -----------------------------------------------------------------------
