@@ -609,18 +609,25 @@ class Daemon:
             conn = link.connection
             if not conn.is_open and conn.url.startswith("udpin:"):
                 link.open()
+        self._open_flight_log()  # the tlog then holds the first packets too
+
+    def _open_flight_log(self) -> None:
+        if self.config.log.enabled and self.flight_log is None:
+            self.flight_log = FlightLog.create(self.config.log.dir, time.time())
 
     def close_links(self) -> None:
-        """Close the FCU and mocap links (when ``run()`` will not be called)."""
+        """Close the FCU and mocap links and the log (when ``run()`` will not be called)."""
         self.fcu.close()
         self.mocap.close()
+        if self.flight_log is not None:
+            self.flight_log.close()
+            self.flight_log = None
 
     async def run(self) -> dict[str, Any]:
         """Fly the mission; returns the summary. Shutdown (land, close) is in ``finally``."""
         cfg = self.config
         wall0 = time.monotonic()
-        if cfg.log.enabled:
-            self.flight_log = FlightLog.create(cfg.log.dir, time.time())
+        self._open_flight_log()
         if not self.fcu.connection.is_open:
             self.fcu.open()
         if not self.mocap.connection.is_open:
