@@ -63,31 +63,47 @@ class FcuClock:
 
     ``observe(msg)`` is fed every message from the FCU. A tick comes when every ``gate``
     stream has delivered a sample newer than at the previous tick: one simulator step,
-    whatever the streams' phases. ``now()`` is the newest stamp all gate streams have
-    reached. When the stamps stop (a cut link, a stopped simulator), ticks go on at the
-    wall clock's pace after ``stall_s``, and time with them, so that the loop can notice
-    the loss and act on it.
+    whatever the streams' phases. ``optional`` streams are waited for too while they flow,
+    but one that stops (ArduPilot stops LOCAL_POSITION_NED when its EKF loses the position
+    source) is no longer waited for after ``optional_grace_s`` of wall time, until it flows
+    again. ``now()`` is the newest stamp all gate streams have reached. When the gate's
+    stamps stop (a cut link, a stopped simulator), ticks go on at the wall clock's pace
+    after ``stall_s``, and time with them, so that the loop can notice the loss and act.
     """
 
-    def __init__(self, gate: Iterable[str], stall_s: float = 0.5) -> None:
+    def __init__(
+        self,
+        gate: Iterable[str],
+        stall_s: float = 0.5,
+        optional: Iterable[str] = (),
+        optional_grace_s: float = 0.05,
+    ) -> None:
         self._stall_s = stall_s
+        self._grace_s = optional_grace_s
         self._latest: dict[str, float] = {}
         self._at_tick: dict[str, float] = {}
+        self._required: tuple[str, ...] = ()
+        self._optional: tuple[str, ...] = ()
+        self._live: set[str] = set()
+        self._in_grace = False
         self._stall_extra_s = 0.0
         self._waiter: asyncio.Future[None] | None = None
         self.newest_s = -math.inf
         """The newest stamp of any stamped message, gate or not, s."""
-        self.set_gate(gate)
+        self.set_gate(gate, optional)
 
-    def set_gate(self, gate: Iterable[str]) -> None:
-        """Which streams must all have moved on for a tick."""
-        names = tuple(gate)
-        for name in names:
+    def set_gate(self, gate: Iterable[str], optional: Iterable[str] = ()) -> None:
+        """Which streams must all have moved on for a tick (``optional``: while they flow)."""
+        required, opt = tuple(gate), tuple(optional)
+        for name in (*required, *opt):
             if name not in _STAMPS:
                 raise ValueError(f"{name} carries no time stamp the clock can read")
         old = self._latest
+        names = (*required, *opt)
         self._latest = {name: old.get(name, -math.inf) for name in names}
         self._at_tick = {name: self._at_tick.get(name, -math.inf) for name in names}
+        self._required, self._optional = required, opt
+        self._live = set(opt)
 
     def observe(self, msg: Any) -> None:
         """Take the stamp of a message from the FCU (others are ignored)."""
@@ -102,24 +118,48 @@ class FcuClock:
         if name not in self._latest:
             return
         self._latest[name] = max(self._latest[name], t)
-        if self._waiter is not None and not self._waiter.done() and self._stepped():
-            self._waiter.set_result(None)
+        waiter = self._waiter
+        # the step is complete, or only optional streams are missing: from then on they
+        # get their grace, not the stall timeout
+        if (
+            waiter is not None
+            and not waiter.done()
+            and (self._stepped() or (not self._in_grace and self._required_moved()))
+        ):
+            waiter.set_result(None)
+
+    def _moved(self, name: str) -> bool:
+        return self._latest[name] > self._at_tick[name]
+
+    def _required_moved(self) -> bool:
+        return all(self._moved(n) for n in self._required)
 
     def _stepped(self) -> bool:
-        return all(self._latest[n] > self._at_tick[n] for n in self._latest)
+        return self._required_moved() and all(self._moved(n) for n in self._live)
 
     def now(self) -> float:
-        stamped = min(self._latest.values()) if self._latest else -math.inf
+        stamps = [self._latest[n] for n in self._required]
+        stamped = min(stamps) if stamps else -math.inf
         if not math.isfinite(stamped):  # before the gate streams began
             stamped = self.newest_s if math.isfinite(self.newest_s) else 0.0
         return stamped + self._stall_extra_s
 
     async def next_tick(self, deadline_s: float) -> float:
+        grace_until = math.inf
         while not self._stepped():
+            self._in_grace = self._required_moved()
+            if self._in_grace and grace_until == math.inf:
+                grace_until = time.monotonic() + self._grace_s
+            timeout = grace_until - time.monotonic() if self._in_grace else self._stall_s
             self._waiter = asyncio.get_running_loop().create_future()
             try:
-                await asyncio.wait_for(self._waiter, self._stall_s)
+                await asyncio.wait_for(self._waiter, max(timeout, 0.0))
             except TimeoutError:
+                if self._in_grace:
+                    stopped = {n for n in self._live if not self._moved(n)}
+                    log.info("fcu clock: %s stopped; not waited for", ", ".join(sorted(stopped)))
+                    self._live -= stopped
+                    break
                 # Stamps stopped: tick on the wall clock, time going on with it.
                 log.info("fcu clock: no new step for %.1f s (gate %s, newest %.3f)",
                          self._stall_s, self._latest, self.newest_s)
@@ -127,6 +167,11 @@ class FcuClock:
                 return self.now()
             finally:
                 self._waiter = None
+                self._in_grace = False
         self._stall_extra_s = 0.0
         self._at_tick = dict(self._latest)
-        return self.now()
+        t = self.now()
+        for name in self._optional:  # flowing again: waited for again from the next tick
+            if name not in self._live and self._latest[name] >= t - 1e-9:
+                self._live.add(name)
+        return t

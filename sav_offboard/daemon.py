@@ -238,12 +238,13 @@ class Daemon:
         log.info("fcu: ready (%s)", text if text in self.fcu.texts_seen else "booted earlier")
 
     async def _set_ekf_origin(self) -> None:
-        """SET_GPS_GLOBAL_ORIGIN until the FCU answers with GPS_GLOBAL_ORIGIN."""
+        """SET_GPS_GLOBAL_ORIGIN until the FCU answers with GPS_GLOBAL_ORIGIN (an EKF still
+        initialising ignores it: ArduCopter's takes it from about 1.6 s after boot)."""
         lat, lon, alt = self.config.fcu.ekf_origin_deg_m
-        for _ in range(3):
+        for _ in range(20):
             self.fcu.send_ekf_origin(lat, lon, alt)
             try:
-                await self.fcu.wait_message("GPS_GLOBAL_ORIGIN", 1.0)
+                await self.fcu.wait_message("GPS_GLOBAL_ORIGIN", 0.25)
                 return
             except FcuError:
                 continue
@@ -263,7 +264,10 @@ class Daemon:
             moved = all(now[n] > last.get(n, -math.inf) for n in names)
             steady = steady + 1 if moved else 0
             last = now
-        clock.set_gate(names)
+        # the estimate is waited for while it flows: ArduPilot stops it with its position
+        clock.set_gate(
+            [n for n in names if n != "LOCAL_POSITION_NED"], optional=["LOCAL_POSITION_NED"]
+        )
 
     # -- the control loop ----------------------------------------------------------------
     def _fresh(self, sample: Any, now: float) -> bool:

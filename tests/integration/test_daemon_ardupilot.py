@@ -100,3 +100,25 @@ def test_the_daemon_refuses_an_ardupilot_whose_thrust_is_a_climb_rate(tmp_path: 
     assert proc.returncode == 2, output
     assert "GUID_OPTIONS is 0" in output and "bit 3 (value 8)" in output, output
     assert not summary.exists() or "ARMING" not in read_summary(summary, output, 2)["states"]
+
+
+@pytest.mark.integration
+def test_mocap_lost_for_good_on_ardupilot_hands_the_landing_to_its_land_mode(
+    tmp_path: Path, fly: Callable[..., dict[str, Any]]
+) -> None:
+    """ArduCopter's EKF loses its only position source with the mocap: its
+    LOCAL_POSITION_NED stops (PX4's goes on). The daemon holds, finds no estimate, and
+    hands the landing to ArduCopter's LAND mode, which lands and disarms."""
+    scenario = tmp_path / "ap-mocap-loss.yaml"
+    scenario.write_text(
+        "version: 1\nextends: hover-mocap-loss\n"
+        'description: "mocap lost for good at 35 s, after the arming checks"\n'
+        "noise:\n  mocap:\n    dropouts: [[35.0, 100000.0]]\n"
+    )
+    s = fly(str(scenario), "dompc", *AP, "--mission", "hover-mocap-loss")
+    assert s["_exit"] == 0, s["_output"]
+    assert s["final_state"] == "DONE"
+    assert s["failsafes"][:2] == ["MOCAP_LOST", "ESTIMATOR_LOST"]
+    assert "FCU_LINK_LOST" not in s["failsafes"]  # the lock-step clock went on without it
+    assert s["states"][-3:] == ["LAND", "FCU_LAND", "DONE"]
+    assert "HOLD" in s["states"]
