@@ -52,6 +52,7 @@ from sitl.ardupilot.streams import (
     new_table,
     truncated_interval_us,
 )
+from sitl.face_outbox import FaceOutbox
 from sitl.px4.commander import MavResult
 from sitl.px4.estimator import VisionSample
 from sitl.px4.fmath import q_from_euler, q_rotate, q_to_euler, q_yaw
@@ -119,8 +120,11 @@ class ApFaceConfig:
     component_id: int = 1
 
 
-class ArduPilotFace:
+class ArduPilotFace(FaceOutbox):
     """``receive(link, msg, t_s)`` / ``poll(t_s) -> [(link, msg)]`` around an FCU."""
+
+    config: ApFaceConfig
+    streams: list[StreamTable]
 
     def __init__(self, fcu: ArduCopterFcu, config: ApFaceConfig | None = None) -> None:
         self.fcu = fcu
@@ -137,7 +141,7 @@ class ArduPilotFace:
     def _reset_streams(self, t_s: float) -> None:
         """Stream tables as they are after a boot: the heartbeat, and SRn_ groups."""
         p = self.fcu.params
-        self.streams: list[StreamTable] = []
+        self.streams = []
         for serial in self.config.serials:
             table = new_table()
             for group, suffix in SR_GROUP_PARAMS.items():
@@ -166,21 +170,6 @@ class ArduPilotFace:
         handler = _HANDLERS.get(kind)
         if handler is not None:
             handler(self, link, msg, t_s)
-
-    def _for_us(self, target_system: int, target_component: int) -> bool:
-        c = self.config
-        return target_system in (0, c.system_id) and target_component in (0, c.component_id)
-
-    def _send(self, link: int, msg: Message) -> None:
-        self._out.append((link, msg))
-
-    def _broadcast(self, msg: Message) -> None:
-        for i in range(len(self.streams)):
-            self._out.append((i, msg))
-
-    def _ack(self, link: int, req: Message, command: int, result: int) -> None:
-        self._send(link, mav.MAVLink_command_ack_message(
-            command, int(result), 0, 0, req.get_srcSystem(), req.get_srcComponent()))
 
     # -- output -------------------------------------------------------------------------
 

@@ -22,6 +22,8 @@ import struct
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
+from sitl.indexed_params import IndexedParams
+
 
 class ApParamType(enum.IntEnum):
     """MAV_PARAM_TYPE values ArduPilot uses for its parameter types."""
@@ -313,68 +315,31 @@ def cast_to_type(ptype: ApParamType, value: float) -> float:
     return float(math.trunc(v))
 
 
-class ApParamTable:
+class ApParamTable(IndexedParams[ApParamDef]):
     """The values of one ArduCopter, indexed in ArduPilot's order.
 
     ``overrides`` are applied over the ArduCopter defaults in order (later mappings win);
     an unknown name in them raises ApParamError.
     """
 
+    _error = ApParamError
+
     def __init__(
         self,
         defs: Iterable[ApParamDef] = ARDUCOPTER_PARAMS,
         overrides: Iterable[Mapping[str, float]] = (),
     ) -> None:
-        self._defs: dict[str, ApParamDef] = {}
+        super().__init__()
         for d in defs:
             if d.name in self._defs or len(d.name) > 16:
                 raise ApParamError(f"bad parameter definition {d.name!r}")
             self._defs[d.name] = d
-        self._names = list(self._defs)
-        self._index = {n: i for i, n in enumerate(self._names)}
+        self._index_names()
         self._values = {d.name: cast_to_type(d.type, d.default) for d in self._defs.values()}
         for mapping in overrides:
             for name, value in mapping.items():
                 self.set(name, value)
         self._boot_values = dict(self._values)
-
-    def __contains__(self, name: object) -> bool:
-        return name in self._defs
-
-    def __len__(self) -> int:
-        return len(self._names)
-
-    @property
-    def names(self) -> list[str]:
-        """Parameter names in index order."""
-        return list(self._names)
-
-    def definition(self, name: str) -> ApParamDef:
-        """The ApParamDef of ``name``; ApParamError if unknown."""
-        try:
-            return self._defs[name]
-        except KeyError:
-            raise ApParamError(f"unknown parameter {name!r}") from None
-
-    def index_of(self, name: str) -> int:
-        """The parameter's index in a full list."""
-        self.definition(name)
-        return self._index[name]
-
-    def name_at(self, index: int) -> str | None:
-        """The name at ``index``, or None if out of range."""
-        if 0 <= index < len(self._names):
-            return self._names[index]
-        return None
-
-    def get(self, name: str) -> float:
-        """Current value (an integral float for integer types)."""
-        self.definition(name)
-        return self._values[name]
-
-    def get_int(self, name: str) -> int:
-        """Current value as int."""
-        return int(self.get(name))
 
     def effective(self, name: str) -> float:
         """The value the vehicle runs with: the boot value for a reboot-required

@@ -31,6 +31,7 @@ from typing import Any
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mav
 
+from sitl.face_outbox import FaceOutbox
 from sitl.px4.commander import MavResult, Severity
 from sitl.px4.estimator import VisionSample
 from sitl.px4.fcu import Px4Fcu
@@ -110,8 +111,11 @@ class FaceConfig:
     first_heartbeat_s: float = 0.0
 
 
-class MavlinkFace:
+class MavlinkFace(FaceOutbox):
     """``receive(link, msg, t_s)`` / ``poll(t_s) -> [(link, msg)]`` around a ``Px4Fcu``."""
+
+    config: FaceConfig
+    streams: list[StreamTable]
 
     def __init__(self, fcu: Px4Fcu, config: FaceConfig | None = None) -> None:
         self.fcu = fcu
@@ -136,25 +140,6 @@ class MavlinkFace:
         handler = _HANDLERS.get(kind)
         if handler is not None:
             handler(self, link, msg, t_s)
-
-    def _for_us(self, target_system: int, target_component: int) -> bool:
-        c = self.config
-        return target_system in (0, c.system_id) and target_component in (0, c.component_id)
-
-    def _send(self, link: int, msg: Message) -> None:
-        self._out.append((link, msg))
-
-    def _broadcast(self, msg: Message) -> None:
-        for i in range(len(self.streams)):
-            self._out.append((i, msg))
-
-    def _ack(self, link: int, req: Message, command: int, result: int) -> None:
-        self._send(
-            link,
-            mav.MAVLink_command_ack_message(
-                command, int(result), 0, 0, req.get_srcSystem(), req.get_srcComponent()
-            ),
-        )
 
     # -- output -------------------------------------------------------------------------
 

@@ -20,6 +20,8 @@ import zlib
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
+from sitl.indexed_params import IndexedParams
+
 HASH_CHECK_NAME = "_HASH_CHECK"
 """The pseudo-parameter PX4 sends first in a full list (UINT32, index 65535)."""
 
@@ -179,22 +181,23 @@ def _to_float32(value: float) -> float:
     return float(struct.unpack("<f", struct.pack("<f", value))[0])
 
 
-class ParamTable:
+class ParamTable(IndexedParams[ParamDef]):
     """The parameter values of one flight controller, indexed like PX4 (sorted by name).
 
     ``overrides`` sets initial values different from PX4's defaults (an airframe, a
     scenario); unknown names in it raise ParamError.
     """
 
+    _error = ParamError
+
     def __init__(
         self,
         defs: Iterable[ParamDef] = PX4_PARAMS,
         overrides: Mapping[str, float] | None = None,
     ) -> None:
+        super().__init__()
         self._defs = {d.name: d for d in sorted(defs, key=lambda d: d.name)}
-        self._names = list(self._defs)
-        self._index = {n: i for i, n in enumerate(self._names)}
-        self._values: dict[str, float] = {}
+        self._index_names()
         for d in self._defs.values():
             self._values[d.name] = self._coerce(d, d.default)
         for name, value in (overrides or {}).items():
@@ -205,44 +208,6 @@ class ParamTable:
         if d.type is ParamType.INT32:
             return float(int(value))
         return _to_float32(float(value))
-
-    def __contains__(self, name: object) -> bool:
-        return name in self._defs
-
-    def __len__(self) -> int:
-        return len(self._names)
-
-    @property
-    def names(self) -> list[str]:
-        """Parameter names in index order."""
-        return list(self._names)
-
-    def definition(self, name: str) -> ParamDef:
-        """The ParamDef of ``name``; ParamError if unknown."""
-        try:
-            return self._defs[name]
-        except KeyError:
-            raise ParamError(f"unknown parameter {name!r}") from None
-
-    def index_of(self, name: str) -> int:
-        """PX4-style index (position in the sorted table)."""
-        self.definition(name)
-        return self._index[name]
-
-    def name_at(self, index: int) -> str | None:
-        """Name at ``index``, or None if out of range."""
-        if 0 <= index < len(self._names):
-            return self._names[index]
-        return None
-
-    def get(self, name: str) -> float:
-        """Current value (an integral float for INT32 parameters)."""
-        self.definition(name)
-        return self._values[name]
-
-    def get_int(self, name: str) -> int:
-        """Current value of an INT32 parameter as int."""
-        return int(self.get(name))
 
     def set(self, name: str, value: float) -> float:
         """Store ``value`` (rounded to the type: int32 or float32); returns what is stored.
