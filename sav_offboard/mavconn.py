@@ -110,6 +110,8 @@ class MavConnection:
         conn = self._conn
         if conn is None:
             return 0
+        if isinstance(conn, mavutil.mavudp):
+            return self._read_datagrams(conn)
         count = 0
         for _ in range(_MAX_MESSAGES_PER_READ):
             try:
@@ -120,12 +122,55 @@ class MavConnection:
                 break
             if msg is None:
                 break
-            if msg.get_type() == "BAD_DATA":
-                self.counters.bad_data += 1
-                continue
-            self.counters.received += 1
-            count += 1
-            if self._on_packet is not None:
-                self._on_packet(bytes(msg.get_msgbuf()), False)
-            self._on_message(msg)
+            count += self._dispatch(msg)
         return count
+
+    def _read_datagrams(self, conn: Any) -> int:
+        """UDP: each datagram holds whole frames, so each is parsed on its own. A frame cut
+        short ends with its datagram (counted as bad data) instead of swallowing the first
+        frame of the next one, as a byte-stream parser would."""
+        count = 0
+        mav = conn.mav
+        for _ in range(_MAX_MESSAGES_PER_READ):  # datagrams: a flood cannot starve the loop
+            try:
+                data = conn.recv()
+            except OSError as exc:
+                self.counters.read_errors += 1
+                log.warning("%s: read failed: %s", self.url, exc)
+                break
+            if not data:
+                break
+            if conn.first_byte:
+                conn.auto_mavlink_version(data)
+            _reset_parser(mav)
+            try:
+                messages = mav.parse_buffer(data) or []
+            except ValueError as exc:  # not expected with robust parsing; never fatal
+                self.counters.read_errors += 1
+                log.warning("%s: parse failed: %s", self.url, exc)
+                continue
+            if mav.buf_len() > 0:
+                self.counters.bad_data += 1  # a truncated frame at the datagram's end
+            for msg in messages:
+                conn.post_message(msg)
+                count += self._dispatch(msg)
+        return count
+
+    def _dispatch(self, msg: Any) -> int:
+        """Count and hand on one parsed message; 1 if it was a good one."""
+        if msg.get_type() == "BAD_DATA":
+            self.counters.bad_data += 1
+            return 0
+        self.counters.received += 1
+        if self._on_packet is not None:
+            self._on_packet(bytes(msg.get_msgbuf()), False)
+        self._on_message(msg)
+        return 1
+
+
+def _reset_parser(mav: Any) -> None:
+    """Forget a partial frame left in pymavlink's parser (its own start-up state)."""
+    mav.buf = bytearray()
+    mav.buf_index = 0
+    mav.expected_length = mavutil.mavlink.HEADER_LEN_V1 + 2
+    mav.have_prefix_error = False

@@ -2,11 +2,11 @@
 # mid-hover (a person walking through the volume, markers occluded), shorter than the
 # daemon's failsafe.mocap_hold_s (2 s). The daemon holds on the FCU's own estimate and
 # resumes the hover when mocap is back. The mission (sitl_missions.yaml) reaches the
-# hover at about 7.3 s of simulated time.
+# hover at about 9.3 s of simulated time (the FCU's pre-arm checks pass at about 3 s).
 version: 1
 extends: hover
-description: "Hover; mocap drops out for 1 s at t = 10 s"
+description: "Hover; mocap drops out for 1 s at t = 14 s"
 
 noise:
   mocap:
-    dropouts: [[10.0, 11.0]]
+    dropouts: [[14.0, 15.0]]

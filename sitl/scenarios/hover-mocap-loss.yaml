@@ -3,8 +3,8 @@
 # the daemon lands on the FCU's own estimate and disarms.
 version: 1
 extends: hover
-description: "Hover; mocap lost for good at t = 10 s"
+description: "Hover; mocap lost for good at t = 14 s"
 
 noise:
   mocap:
-    dropouts: [[10.0, 100000.0]]
+    dropouts: [[14.0, 100000.0]]

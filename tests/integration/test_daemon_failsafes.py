@@ -53,8 +53,8 @@ MOCAP_STALE_S = 0.5  # mocap.stale_s
 MOCAP_HOLD_S = 2.0  # mission.failsafe.mocap_hold_s
 MOCAP_RECOVER_S = 0.5  # mission.failsafe.mocap_recover_s
 SOLVER_FAIL_MAX_S = 0.5  # mission.failsafe.solver_fail_max_s
-DROPOUT_START_S = 10.0  # noise.mocap.dropouts of hover-mocap-dropout / hover-mocap-loss
-DROPOUT_END_S = 11.0  # hover-mocap-dropout only
+DROPOUT_START_S = 14.0  # noise.mocap.dropouts of hover-mocap-dropout / hover-mocap-loss
+DROPOUT_END_S = 15.0  # hover-mocap-dropout only
 LAND_SPEED_M_S = 0.3  # mission.land.speed_m_s
 
 

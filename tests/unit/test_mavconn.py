@@ -1,0 +1,57 @@
+"""A MAVLink connection over a real UDP socket: what a broken datagram costs."""
+
+from __future__ import annotations
+
+import asyncio
+import socket
+from typing import Any
+
+from sav_offboard.mavconn import MavConnection, mavutil
+
+mavlink = mavutil.mavlink
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _frame(seq: int) -> bytes:
+    """One HEARTBEAT frame, MAVLink 2, from system 1 component 1."""
+    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    mav.seq = seq
+    msg = mavlink.MAVLink_heartbeat_message(2, 12, 0, seq, 4, 3)
+    return bytes(msg.pack(mav))
+
+
+async def _receive(datagrams: list[bytes]) -> tuple[list[Any], MavConnection]:
+    port = _free_port()
+    got: list[Any] = []
+    conn = MavConnection(f"udpin:127.0.0.1:{port}", got.append)
+    conn.open()
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
+        for d in datagrams:
+            tx.sendto(d, ("127.0.0.1", port))
+        for _ in range(100):
+            await asyncio.sleep(0.005)
+            if conn.counters.received + conn.counters.bad_data >= len(datagrams):
+                break
+    conn.close()
+    return got, conn
+
+
+def test_a_frame_cut_short_costs_its_own_datagram_only() -> None:
+    whole, cut = _frame(1), _frame(2)[:9]
+    datagrams = [whole + cut, _frame(3), _frame(4) + _frame(5)]
+    got, conn = asyncio.run(_receive(datagrams))
+    # the frame after the cut one is not swallowed into it
+    assert [m.custom_mode for m in got] == [1, 3, 4, 5]
+    assert conn.counters.received == 4 and conn.counters.bad_data == 1
+
+
+def test_garbage_between_frames_is_counted_and_the_frames_kept() -> None:
+    datagrams = [b"\x00garbage\xff" + _frame(7), b"\x13" * 40, _frame(8)]
+    got, conn = asyncio.run(_receive(datagrams))
+    assert [m.custom_mode for m in got] == [7, 8]
+    assert conn.counters.bad_data >= 2
