@@ -61,14 +61,8 @@ def sitl_mission_overlays() -> dict[str, Any]:
     return data
 
 
-def _free_tcp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def _free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+def _free_port(kind: socket.SocketKind = socket.SOCK_DGRAM) -> int:
+    with socket.socket(socket.AF_INET, kind) as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
 
@@ -231,8 +225,8 @@ async def fly_sitl(args: argparse.Namespace) -> dict[str, Any]:
 
 async def _fly_sitl_once(args: argparse.Namespace) -> dict[str, Any]:
     workdir = Path(tempfile.mkdtemp(prefix="sav-sitl-"))
-    ports = {name: _free_udp_port() for name in ("onboard", "gcs", "mocap")}
-    ports["tcp"] = _free_tcp_port()
+    ports = {name: _free_port() for name in ("onboard", "gcs", "mocap")}
+    ports["tcp"] = _free_port(socket.SOCK_STREAM)
     if not args.fast:
         ports["gcs"] = 14550  # a ground station (QGroundControl) listening sees it live
     data = sitl_config(

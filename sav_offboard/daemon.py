@@ -233,7 +233,7 @@ class Daemon:
             if time.monotonic() > deadline:
                 raise FcuError(f"no {text!r} from the flight controller")
             if not self.options.fast:  # in lock-step the tick sends one already
-                self._send_timesync(self.clock.now())
+                self.fcu.send_timesync(self.clock.now())
             await asyncio.sleep(0.1 if not self.options.fast else 0.01)
         log.info("fcu: ready (%s)", text if text in self.fcu.texts_seen else "booted earlier")
 
@@ -454,7 +454,7 @@ class Daemon:
         elif self.options.fast:
             # No setpoint this tick: a TIMESYNC is the lock-step simulator's step instead
             # (one step token per tick, never two).
-            self._send_timesync(now)
+            self.fcu.send_timesync(now)
         self._last_command = cmd if cmd is not None else self._last_command
         if out.failsafe is not None:
             log.warning("failsafe: %s", out.failsafe.value)
@@ -568,9 +568,6 @@ class Daemon:
             self._gripper_busy = False
 
     # -- time sync, heartbeat, status ------------------------------------------------------
-    def _send_timesync(self, now: float) -> None:
-        self.fcu.send_timesync(now)
-
     async def _heartbeat_loop(self) -> None:
         """1 Hz on the wall clock; in lock-step simulation the tick sends it instead, on
         simulated time, so that what the simulator hears does not depend on the wall."""

@@ -12,7 +12,6 @@ would say goes to ``notices`` (severity, text) and parameter announcements to
 
 from __future__ import annotations
 
-import enum
 import math
 from dataclasses import dataclass, field
 
@@ -41,8 +40,9 @@ from sitl.ardupilot.position_control import (
     ZController,
     ZGains,
 )
-from sitl.px4.commander import MavResult
+from sitl.px4.commander import MavResult, Severity
 from sitl.px4.estimator import EstimatorConfig, VisionSample
+from sitl.px4.fcu import Home
 from sitl.px4.fmath import Quat, Vec3, clamp, q_from_euler, q_rotate, q_to_euler, q_yaw
 from sitl.px4.sensors import ImuSample, SensorNoise, Sensors
 
@@ -59,15 +59,6 @@ _GYRO_CAL_S = 1.0
 """When the boot-time gyro calibration finishes (its offsets are announced)."""
 
 
-class Severity(enum.IntEnum):
-    """MAV_SEVERITY values."""
-
-    CRITICAL = 2
-    WARNING = 4
-    NOTICE = 5
-    INFO = 6
-
-
 @dataclass(frozen=True)
 class ApFcuConfig:
     """Settings of the simulated ArduCopter that are not parameters: boot timeline,
@@ -78,17 +69,6 @@ class ApFcuConfig:
     sensor_noise: SensorNoise = field(default_factory=SensorNoise)
     esc: EscModel = field(default_factory=EscModel)
     estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
-
-
-@dataclass(frozen=True)
-class Home:
-    """Home: local position (NED m from the EKF origin), heading (rad), global position."""
-
-    p_ned: Vec3
-    yaw_rad: float
-    lat_deg: float
-    lon_deg: float
-    alt_m: float
 
 
 @dataclass

@@ -58,6 +58,13 @@ def free_udp_port() -> int:
         return int(s.getsockname()[1])
 
 
+def free_tcp_port() -> int:
+    """A TCP port on 127.0.0.1 that was free a moment ago."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
 def cli(*args: str) -> list[str]:
     """The ``sav-offboard`` command line, run with this interpreter."""
     return [sys.executable, "-m", "sav_offboard.cli", *args]

@@ -9,7 +9,6 @@ PX4: only the FCU link's flavour differs.
 from __future__ import annotations
 
 import math
-import socket
 import subprocess
 import sys
 import time
@@ -21,7 +20,13 @@ import pytest
 import yaml
 
 from sav_offboard.cli import shipped_param_file, sitl_config
-from tests.integration.conftest import FLIGHT_TIMEOUT_S, cli, free_udp_port, read_summary
+from tests.integration.conftest import (
+    FLIGHT_TIMEOUT_S,
+    cli,
+    free_tcp_port,
+    free_udp_port,
+    read_summary,
+)
 
 AP = ("--autopilot", "ardupilot")
 
@@ -54,12 +59,6 @@ def test_circle_257g_dompc_on_ardupilot_tracks_within_20_percent_of_px4(
     assert ap["rmse_m"]["z"] < 0.05  # the observer cancels the load on ArduPilot too
 
 
-def _free_tcp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 @pytest.mark.integration
 def test_the_daemon_refuses_an_ardupilot_whose_thrust_is_a_climb_rate(tmp_path: Path) -> None:
     """GUID_OPTIONS 0 (ArduCopter's default): thrust would mean climb rate. The daemon
@@ -68,7 +67,7 @@ def test_the_daemon_refuses_an_ardupilot_whose_thrust_is_a_climb_rate(tmp_path: 
     text = shipped_param_file("ardupilot").read_text()
     parm.write_text(text.replace("GUID_OPTIONS     8", "GUID_OPTIONS     0"))
     assert "GUID_OPTIONS     0" in parm.read_text()
-    ports = {"tcp": _free_tcp_port(), "mocap": free_udp_port(), "onboard": free_udp_port(),
+    ports = {"tcp": free_tcp_port(), "mocap": free_udp_port(), "onboard": free_udp_port(),
              "gcs": free_udp_port()}  # fmt: skip
     data = sitl_config("hover", None, tmp_path, ports, autopilot="ardupilot")
     config = tmp_path / "config.yaml"

@@ -33,6 +33,7 @@ from sav_offboard.params.protocol import LinkConfig, LinkLost, ParamClient, mavu
 from sav_offboard.params.transfer import RetryPolicy, SetOutcome, SetRequest
 from sitl.px4.params import SIH_QUADX_AIRFRAME, ParamTable
 from sitl.scenario import load_scenario
+from tests.integration.conftest import free_tcp_port
 from tests.lossy_relay import LossyRelay
 
 REPO = Path(__file__).resolve().parents[2]
@@ -593,12 +594,6 @@ def test_ardupilot_refusing_a_value_is_reported_and_the_rest_applied(
 
 
 AP_FILE = REPO / "firmware_params" / "sav-ardupilot.parm"
-
-
-def free_tcp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 @pytest.fixture
