@@ -175,3 +175,48 @@ class FcuClock:
             if name not in self._live and self._latest[name] >= t - 1e-9:
                 self._live.add(name)
         return t
+
+
+class StreamRateCheck:
+    """Have streams reached a rate? Judged on their own stamps, not on arrival.
+
+    ``observe(msg)`` is fed every message from the FCU. ``steady`` is true once each of
+    ``names`` has come ``intervals`` times in a row no more than 1.5 periods after its
+    previous sample, on the FCU's clock. Stamps, not ticks: in lock-step a step's samples can be read
+    before or after the tick that asked for them, so counting arrivals per tick would
+    depend on the wall clock.
+    """
+
+    def __init__(self, names: Iterable[str], rate_hz: float, intervals: int = 5) -> None:
+        for name in names:
+            if name not in _STAMPS:
+                raise ValueError(f"{name} carries no time stamp the clock can read")
+        self._max_gap_s = 1.5 / rate_hz
+        self._intervals = intervals
+        self._last: dict[str, float] = {name: -math.inf for name in names}
+        self._in_row: dict[str, int] = {name: 0 for name in names}
+
+    def observe(self, msg: Any) -> None:
+        """Take the stamp of a message from the FCU (others are ignored)."""
+        name = msg.get_type()
+        if name not in self._last:
+            return
+        t = _STAMPS[name](msg)
+        if t is None:
+            return
+        if t <= self._last[name]:
+            if t < self._last[name] - 1.0:  # stamps went back: the FCU rebooted
+                self._last[name], self._in_row[name] = t, 0
+            return  # a duplicate: no evidence either way
+        at_rate = t - self._last[name] <= self._max_gap_s
+        self._in_row[name] = self._in_row[name] + 1 if at_rate else 0
+        self._last[name] = t
+
+    @property
+    def steady(self) -> bool:
+        """Every stream has come at the rate ``intervals`` times in a row."""
+        return all(n >= self._intervals for n in self._in_row.values())
+
+    def waiting_for(self) -> list[str]:
+        """The streams not yet at the rate."""
+        return [name for name, n in self._in_row.items() if n < self._intervals]

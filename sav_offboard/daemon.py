@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from sav_offboard.clock import BOOT_GATE, FcuClock, LoopClock, MonotonicClock
+from sav_offboard.clock import BOOT_GATE, FcuClock, LoopClock, MonotonicClock, StreamRateCheck
 from sav_offboard.config import ControllerKind, DaemonConfig
 from sav_offboard.control.nmpc import Nmpc
 from sav_offboard.control.pid import PidController
@@ -254,19 +254,18 @@ class Daemon:
         """Tick on every stream the loop reads, once each arrives at every step: a stream
         still at its old rate would leave a step without a sample, and a lock-step
         simulator waiting for the step token."""
-        names = LOOP_STREAM_NAMES
-        steady = 0
-        last: dict[str, float] = {}
-        while steady < 5:
-            await self._tick_done.wait()
-            self._tick_done.clear()
-            now = {n: self.fcu.telemetry_stamp(n) for n in names}
-            moved = all(now[n] > last.get(n, -math.inf) for n in names)
-            steady = steady + 1 if moved else 0
-            last = now
+        check = StreamRateCheck(LOOP_STREAM_NAMES, 1.0 / self.period_s)
+        self.fcu.add_listener(check.observe)
+        try:
+            while not check.steady:
+                await self._tick_done.wait()
+                self._tick_done.clear()
+        finally:
+            self.fcu.remove_listener(check.observe)
         # the estimate is waited for while it flows: ArduPilot stops it with its position
         clock.set_gate(
-            [n for n in names if n != "LOCAL_POSITION_NED"], optional=["LOCAL_POSITION_NED"]
+            [n for n in LOOP_STREAM_NAMES if n != "LOCAL_POSITION_NED"],
+            optional=["LOCAL_POSITION_NED"],
         )
 
     # -- the control loop ----------------------------------------------------------------

@@ -168,6 +168,10 @@ class FcuLink:
         """Call ``callback(msg)`` for every message from the flight controller."""
         self._listeners.append(callback)
 
+    def remove_listener(self, callback: Callable[[Any], None]) -> None:
+        """Stop calling a callback given to ``add_listener``."""
+        self._listeners.remove(callback)
+
     # -- receiving --------------------------------------------------------------
     def _handle(self, msg: Any) -> None:
         if msg.get_srcSystem() != self.target_system:

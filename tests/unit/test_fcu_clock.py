@@ -9,7 +9,7 @@ os.environ.setdefault("MAVLINK20", "1")
 import pytest
 from pymavlink.dialects.v20 import common as mav
 
-from sav_offboard.clock import FcuClock
+from sav_offboard.clock import FcuClock, StreamRateCheck
 
 GATE = ("ATTITUDE_QUATERNION", "HIGHRES_IMU")
 OPTIONAL = ("LOCAL_POSITION_NED",)
@@ -58,3 +58,54 @@ def test_a_stopped_optional_stream_is_not_waited_for_and_time_goes_on() -> None:
     ticks = asyncio.run(_fly(steps, clock))
     # no stall: no time added, no step missed
     assert ticks == pytest.approx([t for t, _ in steps], abs=1e-9)
+
+
+# --- the rate check the daemon waits on before it gates on the streams --------------
+
+
+def test_streams_are_steady_after_intervals_in_a_row_at_the_rate_by_their_stamps() -> None:
+    check = StreamRateCheck(("ATTITUDE_QUATERNION", "HIGHRES_IMU"), rate_hz=100.0, intervals=5)
+    # at the autopilot's default 50 Hz first: never steady however many come
+    for k in range(20):
+        for msg in _step(0.02 * k, with_position=False):
+            check.observe(msg)
+    assert not check.steady
+    assert check.waiting_for() == ["ATTITUDE_QUATERNION", "HIGHRES_IMU"]
+    # then 100 Hz from the last 50 Hz sample (0.38 s): steady at the 5th interval
+    for k in range(1, 6):
+        assert not check.steady
+        for msg in _step(0.38 + 0.01 * k, with_position=False):
+            check.observe(msg)
+    assert check.steady
+
+
+def test_the_rate_check_does_not_depend_on_how_samples_fall_between_ticks() -> None:
+    """Read two steps at once, then none: what a tick sees varies; the stamps do not."""
+    names = ("ATTITUDE_QUATERNION", "HIGHRES_IMU", "LOCAL_POSITION_NED")
+    check = StreamRateCheck(names, rate_hz=100.0, intervals=5)
+    batches: list[list[float]] = [[0.01, 0.02], [], [0.03, 0.04], [], [0.05, 0.06]]
+    for batch in batches:
+        for t_s in batch:
+            for msg in _step(t_s):
+                check.observe(msg)
+    assert check.steady
+    # a gap of two periods starts the count again; a repeated stamp is no evidence
+    for t_s in (0.08, 0.08, 0.09, 0.10, 0.11, 0.12):
+        for msg in _step(t_s):
+            check.observe(msg)
+    assert not check.steady
+    for msg in _step(0.13):
+        check.observe(msg)
+    assert check.steady
+
+
+def test_the_rate_check_starts_again_when_the_fcu_reboots() -> None:
+    check = StreamRateCheck(("HIGHRES_IMU",), rate_hz=100.0, intervals=3)
+    for k in range(10):
+        check.observe(_step(5.0 + 0.01 * k, with_position=False)[1])
+    assert check.steady
+    check.observe(_step(0.0, with_position=False)[1])  # stamps back at zero
+    assert not check.steady
+    for k in range(1, 4):
+        check.observe(_step(0.01 * k, with_position=False)[1])
+    assert check.steady
