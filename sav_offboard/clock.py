@@ -182,9 +182,9 @@ class StreamRateCheck:
 
     ``observe(msg)`` is fed every message from the FCU. ``steady`` is true once each of
     ``names`` has come ``intervals`` times in a row no more than 1.5 periods after its
-    previous sample, on the FCU's clock. Stamps, not ticks: in lock-step a step's samples can be read
-    before or after the tick that asked for them, so counting arrivals per tick would
-    depend on the wall clock.
+    previous sample, on the FCU's clock. Stamps, not ticks: in lock-step a step's samples
+    can be read before or after the tick that asked for them, so counting arrivals per
+    tick would depend on the wall clock.
     """
 
     def __init__(self, names: Iterable[str], rate_hz: float, intervals: int = 5) -> None:
