@@ -101,6 +101,7 @@ class Daemon:
             target_system=cfg.fcu.target_sysid,
             on_packet=self._log_packet,
             clock=self._now,
+            sleep=self._sleep if self.options.fast else asyncio.sleep,
         )
         if self._fcu_clock is not None:
             self.fcu.add_listener(self._fcu_clock.observe)
@@ -116,7 +117,7 @@ class Daemon:
         self.stats = FlightStats()
         self.hover_thrust_norm = cfg.fcu.hover_thrust_norm
         self._setup_done = False
-        self._tick_done = asyncio.Event()
+        self._tick_waiters: list[asyncio.Future[None]] = []
         self._watchdog_wall_s = -math.inf
         self._last_tick_s = -math.inf
         self._t0_s = 0.0
@@ -153,6 +154,19 @@ class Daemon:
 
     def _now(self) -> float:
         return self.clock.now()
+
+    async def _next_tick_done(self) -> None:
+        """Until the control loop has finished its next tick."""
+        fut: asyncio.Future[None] = asyncio.get_running_loop().create_future()
+        self._tick_waiters.append(fut)
+        await fut
+
+    async def _sleep(self, duration_s: float) -> None:
+        """Sleep on the loop's clock, tick by tick: simulated time in lock-step (where the
+        wall clock would make a retry's simulated time depend on the machine's speed)."""
+        until_s = self.clock.now() + duration_s
+        while self.clock.now() < until_s - 1e-9:
+            await self._next_tick_done()
 
     def _forward_pose(self, pose: MocapPose) -> None:
         """Mocap to the FCU's EKF as external vision, at the mocap rate: PX4's EKF2 and
@@ -234,7 +248,9 @@ class Daemon:
                 raise FcuError(f"no {text!r} from the flight controller")
             if not self.options.fast:  # in lock-step the tick sends one already
                 self.fcu.send_timesync(self.clock.now())
-            await asyncio.sleep(0.1 if not self.options.fast else 0.01)
+                await asyncio.sleep(0.1)
+            else:
+                await self._next_tick_done()
         log.info("fcu: ready (%s)", text if text in self.fcu.texts_seen else "booted earlier")
 
     async def _set_ekf_origin(self) -> None:
@@ -258,8 +274,7 @@ class Daemon:
         self.fcu.add_listener(check.observe)
         try:
             while not check.steady:
-                await self._tick_done.wait()
-                self._tick_done.clear()
+                await self._next_tick_done()
         finally:
             self.fcu.remove_listener(check.observe)
         # the estimate is waited for while it flows: ArduPilot stops it with its position
@@ -410,7 +425,10 @@ class Daemon:
                 self.mocap.connection.read_available()
                 self.gripper.read_available()
             self._tick(now, jitter)
-            self._tick_done.set()
+            waiters, self._tick_waiters = self._tick_waiters, []
+            for fut in waiters:
+                if not fut.done():
+                    fut.set_result(None)
             if self._finished:
                 return
             if now - last_status_t >= (0.2 if self.options.status else 1.0):

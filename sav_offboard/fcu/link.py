@@ -12,9 +12,9 @@ import asyncio
 import logging
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Awaitable, Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -84,6 +84,9 @@ class VehicleTelemetry:
         return bool(st.value.onboard_control_sensors_health & MAV_SYS_STATUS_PREARM_CHECK)
 
 
+T = TypeVar("T")
+
+
 class FcuLink:
     """A MAVLink connection to one flight controller.
 
@@ -102,8 +105,10 @@ class FcuLink:
         target_system: int = 1,
         on_packet: Callable[[bytes, bool], None] | None = None,
         clock: Callable[[], float] = time.monotonic,
+        sleep: Callable[[float], Awaitable[None]] = asyncio.sleep,
     ) -> None:
         self.target_system = target_system
+        self._sleep = sleep
         self.telemetry = VehicleTelemetry()
         self.flavour: Flavour | None = None
         self.acks_unmatched = 0
@@ -139,6 +144,20 @@ class FcuLink:
     def mav(self) -> Any:
         """pymavlink's encoder of this link (``mav.xxx_send(...)``)."""
         return self.connection.mav
+
+    async def _within(self, fut: asyncio.Future[T], timeout_s: float) -> T:
+        """The future's result, or TimeoutError once ``sleep(timeout_s)`` has passed."""
+        if self._sleep is asyncio.sleep:
+            return await asyncio.wait_for(fut, timeout_s)
+        timer = asyncio.ensure_future(self._sleep(timeout_s))
+        try:
+            await asyncio.wait((fut, timer), return_when=asyncio.FIRST_COMPLETED)
+        finally:
+            timer.cancel()
+        if not fut.done():
+            fut.cancel()
+            raise TimeoutError
+        return fut.result()
 
     def open(self) -> None:
         """Open the connection and start reading it on the running loop."""
@@ -336,7 +355,7 @@ class FcuLink:
             self._ack_waiters[command] = fut
             self.send_command(command, *params)
             try:
-                return await asyncio.wait_for(fut, timeout_s)
+                return await self._within(fut, timeout_s)
             except TimeoutError:
                 log.info("fcu link: no ack for command %d (try %d)", command, attempt + 1)
             finally:
@@ -353,7 +372,7 @@ class FcuLink:
                 self.target_system, MAV_COMP_ID_AUTOPILOT1, name.encode(), -1
             )
             try:
-                raw, ptype = await asyncio.wait_for(fut, timeout_s)
+                raw, ptype = await self._within(fut, timeout_s)
             except TimeoutError:
                 continue
             finally:
@@ -370,7 +389,7 @@ class FcuLink:
         entry = (mtype, fut)
         self._message_waiters.append(entry)
         try:
-            return await asyncio.wait_for(fut, timeout_s)
+            return await self._within(fut, timeout_s)
         except TimeoutError as exc:
             raise FcuError(f"no {mtype} within {timeout_s:.1f} s") from exc
         finally:
