@@ -105,6 +105,7 @@ class Daemon:
         )
         if self._fcu_clock is not None:
             self.fcu.add_listener(self._fcu_clock.observe)
+            self.fcu.connection.hold_sends()  # released with each tick's step token
         self.mocap = MocapInput(
             cfg.mocap.pymavlink_url,
             clock=self._now,
@@ -129,7 +130,7 @@ class Daemon:
         self._shutdown = False
         self._gripper_applied_us: int | None = None
         self._gripper_failed_us: int | None = None
-        self._gripper_busy = False
+        self._gripper_answer: tuple[int, asyncio.Future[None]] | None = None
         self._request_sent_s: dict[str, float] = {}
         self._request_tasks: set[asyncio.Task[Any]] = set()
         self._last_samples: dict[str, float] = {}
@@ -306,6 +307,7 @@ class Daemon:
         return True
 
     def _inputs(self, now: float) -> tuple[MissionInputs, VehicleState | None, Measurement]:
+        self._take_gripper_answer()
         tel = self.fcu.telemetry
         # The link is up while heartbeats come; a link that delivers nothing at all for
         # as long as the streams may pause is down too (a cut, not an estimator fault).
@@ -472,6 +474,8 @@ class Daemon:
             # No setpoint this tick: a TIMESYNC is the lock-step simulator's step instead
             # (one step token per tick, never two).
             self.fcu.send_timesync(now)
+        if self.options.fast:
+            self.fcu.connection.release_sends()
         self._last_command = cmd if cmd is not None else self._last_command
         if out.failsafe is not None:
             log.warning("failsafe: %s", out.failsafe.value)
@@ -557,7 +561,8 @@ class Daemon:
 
     def _gripper(self, out: MissionOutput) -> None:
         want = out.gripper_pwm_us
-        if self._gripper_busy or want in (self._gripper_applied_us, self._gripper_failed_us):
+        busy = self._gripper_answer is not None
+        if busy or want in (self._gripper_applied_us, self._gripper_failed_us):
             return
         try:
             # written now, before this tick's step token: a lock-step simulator reads it
@@ -567,22 +572,32 @@ class Daemon:
             log.warning("gripper: PWM %d failed: %s", want, exc)
             self._gripper_failed_us = want
             return
-        self._gripper_busy = True
+        self._gripper_answer = (want, answer)
         task = asyncio.create_task(self._wait_gripper(want, answer))
         self._request_tasks.add(task)
         task.add_done_callback(self._request_tasks.discard)
 
     async def _wait_gripper(self, us: int, answer: asyncio.Future[None]) -> None:
+        """Time the answer out (the outcome is taken by the tick, ``_take_gripper_answer``)."""
         try:
             await self.gripper.wait_answer(us, answer)
         except GripperError as exc:
             log.warning("gripper: PWM %d failed: %s", us, exc)
+
+    def _take_gripper_answer(self) -> None:
+        """The gripper's answer as it stands at this tick. Judged in the tick, not when the
+        waiting task next runs: that is a turn of the event loop later or not, depending
+        on which read saw the line, and the mission counts its hold from the answer."""
+        pending = self._gripper_answer
+        if pending is None or not pending[1].done():
+            return
+        us, answer = pending
+        self._gripper_answer = None
+        if answer.cancelled() or answer.exception() is not None:
             self._gripper_failed_us = us
         else:
             self._gripper_applied_us = us
             self._gripper_failed_us = None
-        finally:
-            self._gripper_busy = False
 
     # -- time sync, heartbeat, status ------------------------------------------------------
     async def _heartbeat_loop(self) -> None:

@@ -9,6 +9,7 @@ every packet both ways handed to ``on_packet`` (the flight log's tlog).
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
 import os
 from collections.abc import Callable
@@ -38,6 +39,27 @@ class LinkCounters:
     foreign: int = 0
     sent: int = 0
     read_errors: int = 0
+    send_errors: int = 0
+
+
+class _HeldWriter:
+    """The file pymavlink writes a connection's packets to, able to hold them back."""
+
+    def __init__(self, conn: Any) -> None:
+        self._conn = conn
+        self.holding = False
+        self.held: list[bytes] = []
+
+    def write(self, buf: bytes) -> None:
+        if self.holding:
+            self.held.append(bytes(buf))
+        else:
+            self._conn.write(buf)
+
+    def release(self) -> None:
+        held, self.held = self.held, []
+        for buf in held:
+            self._conn.write(buf)
 
 
 class MavConnection:
@@ -61,6 +83,8 @@ class MavConnection:
         self._on_packet = on_packet
         self._source = (source_system, source_component)
         self._conn: Any = None
+        self._writer: _HeldWriter | None = None
+        self._hold = False
         self._loop: asyncio.AbstractEventLoop | None = None
 
     @property
@@ -81,14 +105,39 @@ class MavConnection:
         if conn.fd is None:
             conn.close()
             raise LinkError(f"{self.url}: this connection has no file descriptor to read")
+        self._writer = _HeldWriter(conn)
+        self._writer.holding = self._hold
+        conn.mav.file = self._writer
         self._conn = conn
         self._loop.add_reader(conn.fd, self.read_available)
 
+    def hold_sends(self) -> None:
+        """Keep what is sent from now on until ``release_sends()``. A lock-step simulator
+        then hears everything of a tick with its step token, whichever task sent it and
+        whenever: what went out between two ticks would otherwise be handled, and
+        answered, a step early or late depending on the machine's speed."""
+        self._hold = True
+        if self._writer is not None:
+            self._writer.holding = True
+
+    def release_sends(self) -> None:
+        """Send what is held, in the order it was sent (it keeps holding)."""
+        if self._writer is None:
+            return
+        try:
+            self._writer.release()
+        except OSError as exc:
+            self.counters.send_errors += 1
+            log.warning("%s: send failed: %s", self.url, exc)
+
     def close(self) -> None:
-        """Stop reading and close the connection."""
+        """Send what is held, stop reading and close the connection."""
         conn, self._conn = self._conn, None
         if conn is None:
             return
+        if self._writer is not None:
+            with contextlib.suppress(OSError):
+                self._writer.release()
         if self._loop is not None:
             self._loop.remove_reader(conn.fd)
         conn.close()

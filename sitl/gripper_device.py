@@ -24,6 +24,7 @@ import math
 import os
 import struct
 import termios
+import time
 import tty
 from dataclasses import dataclass
 from pathlib import Path
@@ -205,15 +206,23 @@ class GripperModel:
 
 
 class GripperDevice:
-    """The model behind a pty pair; the client opens ``slave_path`` (or ``link_path``)."""
+    """The model behind a pty pair; the client opens ``slave_path`` (or ``link_path``).
+
+    ``delivery_wait_s`` > 0 (lock-step): after writing, wait up to that long (wall) for the
+    bytes to be readable on the client's side. The kernel hands pty bytes over in its own
+    time, so without the wait a line written before a step's UDP streams could reach the
+    client after them on a loaded machine, and a run would not repeat itself.
+    """
 
     def __init__(
         self,
         model: GripperModel,
         link_path: str | os.PathLike[str] | None = None,
         t0_s: float = 0.0,
+        delivery_wait_s: float = 0.0,
     ) -> None:
         self._model = model
+        self._delivery_wait_s = delivery_wait_s
         self._master_fd, self._slave_fd = os.openpty()
         # Raw: no echo, no newline translation, as on a real UART. The slave stays open
         # here so the client can close and reopen without the master seeing EIO.
@@ -315,17 +324,22 @@ class GripperDevice:
             self._rx.clear()
         return lines, overflow
 
+    def _unread(self) -> int:
+        """Bytes waiting on the client's side of the pty."""
+        try:
+            raw = fcntl.ioctl(self._slave_fd, termios.FIONREAD, b"\0\0\0\0")
+        except OSError:
+            return 0
+        return int(struct.unpack("i", raw)[0])
+
     def _write(self, data: bytes) -> None:
         # A UART keeps only a small FIFO: what nobody read is gone. Without this a client
         # opening the port late would first get minutes of stale status lines.
-        try:
-            unread = struct.unpack("i", fcntl.ioctl(self._slave_fd, termios.FIONREAD,
-                                                    b"\0\0\0\0"))[0]
-        except OSError:
-            unread = 0
+        unread = self._unread()
         if unread > STALE_BYTES:
             termios.tcflush(self._slave_fd, termios.TCIFLUSH)
             self.dropped_bytes += unread
+            unread = 0
         view = memoryview(data)
         while view:
             try:
@@ -335,3 +349,14 @@ class GripperDevice:
                 self.dropped_bytes += len(view)
                 return
             view = view[n:]
+        if self._delivery_wait_s > 0:
+            self._wait_delivered(unread, len(data))
+
+    def _wait_delivered(self, unread_before: int, written: int) -> None:
+        deadline = time.monotonic() + self._delivery_wait_s
+        while time.monotonic() < deadline:
+            now_unread = self._unread()
+            # all there, or the client is reading (and so sees them in order anyway)
+            if now_unread >= unread_before + written or now_unread < unread_before:
+                return
+            time.sleep(20e-6)

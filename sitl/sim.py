@@ -340,7 +340,8 @@ class Simulator:
         self.gripper: GripperDevice | None = None
         if cfg.gripper:
             self.gripper = GripperDevice(GripperModel(sc.gripper, sc.rng("gripper")),
-                                         link_path=cfg.gripper_link)
+                                         link_path=cfg.gripper_link,
+                                         delivery_wait_s=0.005 if cfg.lockstep else 0.0)
         self.stats = SimStats()
         self._k = 0
         self._motor = (0.0, 0.0, 0.0, 0.0)

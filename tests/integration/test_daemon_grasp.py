@@ -105,3 +105,31 @@ def test_a_missed_object_is_not_reported_grasped_and_the_vehicle_lands(tmp_path:
     assert "TRANSPORT" not in s["states"] and "RELEASE" not in s["states"]
     for state in ("LIFT", "RETURN", "LAND", "DISARM"):
         assert state in s["states"], state
+
+
+def _flight_log_without_solve_times(logs: Path) -> list[str]:
+    """The controller log's lines, the measured solve time (wall clock) cut out."""
+    (flight,) = logs.glob("flight-*")
+    lines = (flight / "controller.csv").read_text().splitlines()
+    col = lines[0].split(",").index("solve_time_s")
+    return [",".join(v for i, v in enumerate(line.split(",")) if i != col) for line in lines]
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
+def test_the_same_seed_flies_the_same_grasp_twice(tmp_path: Path, autopilot: str) -> None:
+    """Lock-step is deterministic end to end: every row of the controller log the same,
+    through start-up, arming, the gripper's answers over its pty and the grasp."""
+    logs = []
+    for run in ("a", "b"):
+        d = tmp_path / run
+        d.mkdir()
+        s, result = fly(d, "grasp-sphere", "--autopilot", autopilot)
+        assert s["_exit"] == 0, s["_output"]
+        assert outcomes(result) == ["attached", "released"], result["events"]
+        logs.append(_flight_log_without_solve_times(d / "logs"))
+    a, b = logs
+    assert len(a) > 3000
+    first = next((i for i, (x, y) in enumerate(zip(a, b, strict=False)) if x != y), None)
+    assert first is None, f"row {first} differs:\n{a[first]}\n{b[first]}"
+    assert len(a) == len(b)
