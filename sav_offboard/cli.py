@@ -144,7 +144,6 @@ def start_sitl(
         sys.executable, "-m", "sitl", "--scenario", scenario,
         "--onboard-port", "0", "--gcs-port", "0",
         "--onboard-target", f"127.0.0.1:{ports['onboard']}",
-        "--gcs-target", f"127.0.0.1:{ports['gcs']}",
         "--mocap-target", f"127.0.0.1:{ports['mocap']}",
         "--gripper-link", str(workdir / "gripper"),
         "--duration", "86400",  # the daemon decides when the flight is over
@@ -158,7 +157,10 @@ def start_sitl(
         cmd += ["--autopilot", "ardupilot", "--tcp-port", str(ports["tcp"]),
                 "--defaults", str(shipped_param_file("ardupilot"))]  # fmt: skip
     if fast:
+        # no ground station is told of an accelerated flight: its streams would go unread
         cmd.append("--lockstep")
+    else:
+        cmd += ["--gcs-target", f"127.0.0.1:{ports['gcs']}"]
     if seed is not None:
         cmd += ["--seed", str(seed)]
     log_file = open(workdir / "sitl.log", "wb")  # noqa: SIM115 - lives as long as the process
@@ -225,10 +227,9 @@ async def fly_sitl(args: argparse.Namespace) -> dict[str, Any]:
 
 async def _fly_sitl_once(args: argparse.Namespace) -> dict[str, Any]:
     workdir = Path(tempfile.mkdtemp(prefix="sav-sitl-"))
-    ports = {name: _free_port() for name in ("onboard", "gcs", "mocap")}
+    ports = {name: _free_port() for name in ("onboard", "mocap")}
     ports["tcp"] = _free_port(socket.SOCK_STREAM)
-    if not args.fast:
-        ports["gcs"] = 14550  # a ground station (QGroundControl) listening sees it live
+    ports["gcs"] = 14550  # real time: a ground station (QGroundControl) listening sees it
     data = sitl_config(
         args.scenario, args.controller, workdir, ports, args.mission, args.autopilot
     )

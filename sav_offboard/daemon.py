@@ -106,13 +106,22 @@ class Daemon:
         if self._fcu_clock is not None:
             self.fcu.add_listener(self._fcu_clock.observe)
             self.fcu.connection.hold_sends()  # released with each tick's step token
+        # Lock-step: mocap and the gripper are read in the tick only, so that each line or
+        # pose is stamped with the step it came in, not with how far the FCU's messages
+        # of the next step had got when the event loop came round to it.
+        on_arrival = not self.options.fast
         self.mocap = MocapInput(
             cfg.mocap.pymavlink_url,
             clock=self._now,
             on_pose=self._forward_pose if cfg.mocap.forward_to_fcu else None,
+            read_on_arrival=on_arrival,
         )
         self.gripper = GripperLink(
-            cfg.gripper.port, cfg.gripper.baud, cfg.gripper.timeout_s, clock=self._now
+            cfg.gripper.port,
+            cfg.gripper.baud,
+            cfg.gripper.timeout_s,
+            clock=self._now,
+            read_on_arrival=on_arrival,
         )
         self.notifier = Notifier()
         self.stats = FlightStats()

@@ -83,7 +83,8 @@ class GripperLink:
     pty symlink); baud: bits/s; timeout_s: how long a command waits for its answer.
     reconnect_min_s / reconnect_max_s: backoff bounds between reopen attempts, s.
     silence_s: a port that delivers no line for this long is reopened, s (the status
-    stream runs at 10 Hz). clock: monotonic time source in s.
+    stream runs at 10 Hz). clock: monotonic time source in s. read_on_arrival False: lines
+    are read only by ``read_available()`` (lock-step simulation reads at each tick).
     """
 
     def __init__(
@@ -96,8 +97,10 @@ class GripperLink:
         reconnect_max_s: float = 2.0,
         silence_s: float = 2.0,
         clock: Callable[[], float] = time.monotonic,
+        read_on_arrival: bool = True,
     ) -> None:
         self.port = port
+        self._read_on_arrival = read_on_arrival
         self.baud = baud
         self.timeout_s = timeout_s
         self.reconnect_min_s = reconnect_min_s
@@ -229,7 +232,8 @@ class GripperLink:
         self._rx.clear()
         self._discarding = False
         self._last_rx_t_s = self._clock()
-        self._loop.add_reader(ser.fileno(), self._on_readable)
+        if self._read_on_arrival:
+            self._loop.add_reader(ser.fileno(), self._on_readable)
         self._lost.clear()
         self._up.set()
         self.stats.connects += 1

@@ -66,6 +66,7 @@ class MavConnection:
     """One MAVLink connection; ``on_message(msg)`` for every good message received.
 
     source ids default to the vehicle's system id 1 and MAV_COMP_ID_ONBOARD_COMPUTER (191).
+    With ``read_on_arrival`` False nothing is read until ``read_available()`` is called.
     """
 
     def __init__(
@@ -76,8 +77,10 @@ class MavConnection:
         source_system: int = 1,
         source_component: int = 191,
         on_packet: Callable[[bytes, bool], None] | None = None,
+        read_on_arrival: bool = True,
     ) -> None:
         self.url = url
+        self._read_on_arrival = read_on_arrival
         self.counters = LinkCounters()
         self._on_message = on_message
         self._on_packet = on_packet
@@ -109,7 +112,8 @@ class MavConnection:
         self._writer.holding = self._hold
         conn.mav.file = self._writer
         self._conn = conn
-        self._loop.add_reader(conn.fd, self.read_available)
+        if self._read_on_arrival:
+            self._loop.add_reader(conn.fd, self.read_available)
 
     def hold_sends(self) -> None:
         """Keep what is sent from now on until ``release_sends()``. A lock-step simulator
@@ -138,7 +142,7 @@ class MavConnection:
         if self._writer is not None:
             with contextlib.suppress(OSError):
                 self._writer.release()
-        if self._loop is not None:
+        if self._loop is not None and self._read_on_arrival:
             self._loop.remove_reader(conn.fd)
         conn.close()
 

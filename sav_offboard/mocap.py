@@ -43,9 +43,11 @@ class MocapInput:
         url: str,
         clock: Callable[[], float],
         on_pose: Callable[[MocapPose], None] | None = None,
+        read_on_arrival: bool = True,
     ) -> None:
         """url: pymavlink connection string; clock: the daemon's clock, s; on_pose: called
-        with each accepted pose (the daemon forwards it to the FCU as vision)."""
+        with each accepted pose (the daemon forwards it to the FCU as vision);
+        read_on_arrival False: read only by ``connection.read_available()``."""
         self.latest: MocapPose | None = None
         self.rejected = 0
         self.duplicates = 0
@@ -53,7 +55,7 @@ class MocapInput:
         both ATT_POS_MOCAP and ODOMETRY, or reordered datagrams."""
         self._clock = clock
         self._on_pose = on_pose
-        self.connection = MavConnection(url, self._handle)
+        self.connection = MavConnection(url, self._handle, read_on_arrival=read_on_arrival)
 
     def open(self) -> None:
         self.connection.open()
