@@ -419,6 +419,13 @@ class Daemon:
         clock = self.clock
         next_t = clock.now()
         first = True
+        if self.options.fast:
+            # A step token alone first: the first tick comes with the simulator's answer,
+            # when the step it started is complete, not with whatever had arrived by the
+            # time this loop began.
+            self.fcu.send_timesync(next_t)
+            self.fcu.connection.release_sends()
+            first = False
         last_status_t = -math.inf
         while True:
             if first:

@@ -348,6 +348,7 @@ class Simulator:
         self._truth = self.plant.state
         self._horizon_s = cfg.step_s
         self._stalled = False
+        self._deferred_timesync: tuple[int, mav.MAVLink_message] | None = None
         self.grasp_events: list[GraspEvent] = []
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -539,6 +540,11 @@ class Simulator:
                 self.gripper.poll(self.t_s)
             self._tick_pre()
             if at_step:
+                if self._deferred_timesync is not None:
+                    idx, token = self._deferred_timesync
+                    self._deferred_timesync = None
+                    self.face.receive(idx, token, self.t_s)
+                    self._flush(streams=False)
                 if not self._read_until_setpoint():
                     break
                 self._horizon_s = self.t_s + step
@@ -816,8 +822,15 @@ class Simulator:
         while pending:
             idx, m = pending.popleft()
             self.stats.messages_in += 1
-            self.face.receive(idx, m, self.t_s)
-            if is_step_token(m):
+            token = is_step_token(m)
+            if token and stop_at_token and m.get_type() == "TIMESYNC":
+                # Answered once the step it starts has been sent: its answer then says
+                # "this step is complete", and a client ticking on it sees the same data
+                # every run (answered now, it would race with the step's streams).
+                self._deferred_timesync = (idx, m)
+            else:
+                self.face.receive(idx, m, self.t_s)
+            if token:
                 self.stats.setpoints += 1
                 got = True
             self._flush(streams=False)
@@ -860,10 +873,15 @@ class Simulator:
             link.learnt = True
         t = self.t_s
         setpoint = False
+        lockstep = self.config.lockstep
         for m in msgs:
             st.messages_in += 1
-            self.face.receive(idx, m, t)
-            if is_step_token(m):
+            token = is_step_token(m)
+            if token and lockstep and m.get_type() == "TIMESYNC":
+                self._deferred_timesync = (idx, m)  # as in _handle_pending
+            else:
+                self.face.receive(idx, m, t)
+            if token:
                 setpoint = True
                 st.setpoints += 1
         self._flush(streams=False)

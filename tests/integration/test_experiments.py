@@ -169,9 +169,7 @@ def test_robustness_on_dask_matches_the_local_run_with_the_same_seed(
         b = dask[k]
         assert a["spec"] == b["spec"]  # the deterministic fields: identical
         assert a["sitl"]["seed"] == b["sitl"]["seed"] == a["spec"]["sitl_seed"]
-        for key in ("rmse_x_m", "rmse_y_m", "rmse_z_m"):  # the flights: the same, nearly
-            assert a["metrics"][key] == pytest.approx(b["metrics"][key], abs=0.01), k
-        assert a["metrics"]["failed"] == b["metrics"]["failed"]
+        assert a["metrics"] == b["metrics"], k  # the same flights, to the last digit
     agg = runs["robustness"].aggregate()["aggregate"]
     assert agg["first_failing_payload_kg"] == {"dompc": None, "nmpc": 0.4}
 

@@ -260,14 +260,33 @@ def test_requests_version_home_timesync() -> None:
         (home,) = [m for m in p.log[mark:] if m.get_type() == "HOME_POSITION"]
         assert home.latitude == pytest.approx(473977420, abs=100)
         mark = len(p.log)
-        conn.mav.timesync_send(0, 123456789)
-        p.step(2)
+        conn.mav.timesync_send(0, 123456789)  # a step token too: answered after its step
+        p.step(3)
         replies = [m for m in p.log[mark:] if m.get_type() == "TIMESYNC" and m.tc1 != 0]
         assert replies[0].ts1 == 123456789
         assert replies[0].tc1 == pytest.approx(p.t_ms * 1e6, abs=2e7)
         # The FCU's own TIMESYNC requests carry sim time in ns.
         own = [m for m in p.log if m.get_type() == "TIMESYNC" and m.tc1 == 0]
         assert len(own) >= 30
+
+
+def test_a_timesync_step_token_is_answered_once_its_step_has_been_sent() -> None:
+    """A client ticking on the answers to its TIMESYNC tokens (one that commands nothing
+    yet) sees each step whole: the answer comes after the streams of the step it started,
+    and carries that step's time."""
+    with running_sim(lockstep=True) as (_sim, conn):
+        p = Pilot(conn)
+        p.start()
+        answers = []
+        for n in range(1, 30):
+            mark = len(p.log)
+            conn.mav.timesync_send(0, n)
+            answer = p.wait_for(lambda m, n=n: m.get_type() == "TIMESYNC" and m.ts1 == n)
+            answers.append(answer.tc1)
+            stamps = [m.time_boot_ms for m in p.log[mark:-1] if m.get_type() == "ATTITUDE"]
+            if n > 1:  # (the first also has what came before any token)
+                assert stamps == [round(answer.tc1 * 1e-6)], (n, stamps, answer.tc1)
+        assert answers == [(20 + 10 * k) * 10**6 for k in range(29)]
 
 
 def test_garbage_datagrams_are_dropped_and_counted() -> None:
