@@ -55,7 +55,9 @@ _STAMPS: dict[str, Callable[[Any], float | None]] = {
 }
 BOOT_GATE = ("TIMESYNC",)
 """What the clock ticks on before the streams are set up: the answers to the TIMESYNC the
-loop sends each tick (every autopilot answers; ArduPilot streams nothing unasked)."""
+loop sends each tick (every autopilot answers; ArduPilot streams nothing unasked). A
+lock-step simulator answers a TIMESYNC step token once the step it started has been sent,
+so a tick on the answer sees that step whole."""
 
 
 class FcuClock:
