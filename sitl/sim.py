@@ -173,6 +173,13 @@ class SimStats:
     bad_by_link: dict[str, int] = field(default_factory=dict)
 
 
+def _pack(enc: mav.MAVLink, msg: mav.MAVLink_message) -> bytes:
+    """``msg`` framed by encoder ``enc`` (its ids and sequence), which then counts it."""
+    b = msg.pack(enc)
+    enc.seq = (enc.seq + 1) % 256
+    return bytes(b)
+
+
 class _Link:
     """One UDP MAVLink endpoint: socket, encoder, per-datagram decoder, peer."""
 
@@ -204,9 +211,7 @@ class _Link:
         return [m for m in good if not isinstance(m, mav.MAVLink_unknown)], clean
 
     def encode(self, msg: mav.MAVLink_message) -> bytes:
-        b = msg.pack(self.enc)
-        self.enc.seq = (self.enc.seq + 1) % 256
-        return bytes(b)
+        return _pack(self.enc, msg)
 
     @property
     def has_peer(self) -> bool:
@@ -252,9 +257,7 @@ class _TcpLink:
         self.clients: list[_TcpClient] = []
 
     def encode(self, msg: mav.MAVLink_message) -> bytes:
-        b = msg.pack(self.enc)
-        self.enc.seq = (self.enc.seq + 1) % 256
-        return bytes(b)
+        return _pack(self.enc, msg)
 
     @property
     def has_peer(self) -> bool:
@@ -674,8 +677,7 @@ class Simulator:
         sock = self._mocap_sock
         stats = self.stats
         for m in msgs:
-            b = m.pack(enc)
-            enc.seq = (enc.seq + 1) % 256
+            b = _pack(enc, m)
             try:
                 sock.sendto(b, target)
                 stats.mocap_out += 1
@@ -821,17 +823,7 @@ class Simulator:
         pending = self._pending
         while pending:
             idx, m = pending.popleft()
-            self.stats.messages_in += 1
-            token = is_step_token(m)
-            if token and stop_at_token and m.get_type() == "TIMESYNC":
-                # Answered once the step it starts has been sent: its answer then says
-                # "this step is complete", and a client ticking on it sees the same data
-                # every run (answered now, it would race with the step's streams).
-                self._deferred_timesync = (idx, m)
-            else:
-                self.face.receive(idx, m, self.t_s)
-            if token:
-                self.stats.setpoints += 1
+            if self._take(idx, m):
                 got = True
             self._flush(streams=False)
             if got and stop_at_token:
@@ -871,18 +863,24 @@ class Simulator:
             # The peer is whoever first sent something that decodes (not noise).
             link.peer = (addr[0], addr[1])
             link.learnt = True
-        t = self.t_s
         setpoint = False
-        lockstep = self.config.lockstep
         for m in msgs:
-            st.messages_in += 1
-            token = is_step_token(m)
-            if token and lockstep and m.get_type() == "TIMESYNC":
-                self._deferred_timesync = (idx, m)  # as in _handle_pending
-            else:
-                self.face.receive(idx, m, t)
-            if token:
-                setpoint = True
-                st.setpoints += 1
+            setpoint = self._take(idx, m) or setpoint
         self._flush(streams=False)
         return setpoint
+
+    def _take(self, idx: int, m: mav.MAVLink_message) -> bool:
+        """Hand a message from link ``idx`` to the flight controller; whether it was a
+        step token. In lock-step a TIMESYNC token is answered once the step it starts
+        has been sent (``_run_lockstep``): its answer then says "this step is complete",
+        and a client ticking on it sees the same data every run (answered now, it would
+        race with the step's streams)."""
+        self.stats.messages_in += 1
+        token = is_step_token(m)
+        if token and self.config.lockstep and m.get_type() == "TIMESYNC":
+            self._deferred_timesync = (idx, m)
+        else:
+            self.face.receive(idx, m, self.t_s)
+        if token:
+            self.stats.setpoints += 1
+        return token
