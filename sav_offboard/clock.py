@@ -53,6 +53,14 @@ _STAMPS: dict[str, Callable[[Any], float | None]] = {
     # the FCU's answer to our request (tc1 = its time, ns); its own requests have tc1 = 0
     "TIMESYNC": lambda m: m.tc1 * 1e-9 if m.tc1 > 0 else None,
 }
+
+
+def _check_stamped(names: Iterable[str]) -> None:
+    for name in names:
+        if name not in _STAMPS:
+            raise ValueError(f"{name} carries no time stamp the clock can read")
+
+
 BOOT_GATE = ("TIMESYNC",)
 """What the clock ticks on before the streams are set up: the answers to the TIMESYNC the
 loop sends each tick (every autopilot answers; ArduPilot streams nothing unasked). A
@@ -97,9 +105,7 @@ class FcuClock:
     def set_gate(self, gate: Iterable[str], optional: Iterable[str] = ()) -> None:
         """Which streams must all have moved on for a tick (``optional``: while they flow)."""
         required, opt = tuple(gate), tuple(optional)
-        for name in (*required, *opt):
-            if name not in _STAMPS:
-                raise ValueError(f"{name} carries no time stamp the clock can read")
+        _check_stamped((*required, *opt))
         old = self._latest
         names = (*required, *opt)
         self._latest = {name: old.get(name, -math.inf) for name in names}
@@ -190,9 +196,8 @@ class StreamRateCheck:
     """
 
     def __init__(self, names: Iterable[str], rate_hz: float, intervals: int = 5) -> None:
-        for name in names:
-            if name not in _STAMPS:
-                raise ValueError(f"{name} carries no time stamp the clock can read")
+        names = tuple(names)
+        _check_stamped(names)
         self._max_gap_s = 1.5 / rate_hz
         self._intervals = intervals
         self._last: dict[str, float] = {name: -math.inf for name in names}

@@ -177,6 +177,28 @@ def shipped_value(name: str, *path: str) -> Any:
     raise CampaignError(f"shipped scenario {name!r} has no {'.'.join(path)!r}")
 
 
+def _per_controller(
+    opt: PlanOptions,
+    campaign: str,
+    scenario: str,
+    controllers: tuple[str, ...],
+    overrides: tuple[str, ...],
+    params: dict[str, Any],
+) -> list[TrialSpec]:
+    """A shipped scenario flown by each controller, ``opt.trials`` times; the flights of
+    one index share their simulator seed (a paired comparison)."""
+    specs = []
+    for i in range(opt.trials):
+        sitl_seed = _sitl_seed(trial_rng(opt.seed, campaign, i))
+        for c in controllers:
+            specs.append(TrialSpec(
+                campaign=campaign, trial_id=f"{c}-{i:03d}", group=c, index=i, controller=c,
+                scenario=scenario, mission=None, sitl_seed=sitl_seed,
+                overrides=(*overrides, *opt.extra_overrides), params=dict(params),
+            ))  # fmt: skip
+    return specs
+
+
 # --- observer ----------------------------------------------------------------------------
 
 OBSERVER_SCENARIO = "circle-257g"
@@ -187,17 +209,8 @@ def plan_observer(opt: PlanOptions) -> list[TrialSpec]:
     """The circle (r 1.8 m, 2 m/s, 1 m) with 257 g off-centre, for each controller.
     Quick: one lap instead of three."""
     laps = ("mission.reference.circle_laps=1.0",) if opt.quick else ()
-    specs = []
-    for i in range(opt.trials):
-        sitl_seed = _sitl_seed(trial_rng(opt.seed, "observer", i))
-        for c in CONTROLLERS:
-            specs.append(TrialSpec(
-                campaign="observer", trial_id=f"{c}-{i:03d}", group=c, index=i, controller=c,
-                scenario=OBSERVER_SCENARIO, mission=None, sitl_seed=sitl_seed,
-                overrides=(*laps, *opt.extra_overrides),
-                params={"payload_kg": OBSERVER_PAYLOAD_KG},
-            ))  # fmt: skip
-    return specs
+    return _per_controller(opt, "observer", OBSERVER_SCENARIO, CONTROLLERS, laps,
+                           {"payload_kg": OBSERVER_PAYLOAD_KG})
 
 
 # --- payload ---------------------------------------------------------------------------
@@ -220,17 +233,8 @@ def plan_payload(opt: PlanOptions) -> list[TrialSpec]:
     Quick: DOMPC only, the hover cut to cover the first event (the box)."""
     controllers = ("dompc",) if opt.quick else CONTROLLERS
     short = ("mission.hover.duration_s=25.0",) if opt.quick else ()
-    events = payload_events()
-    specs = []
-    for i in range(opt.trials):
-        sitl_seed = _sitl_seed(trial_rng(opt.seed, "payload", i))
-        for c in controllers:
-            specs.append(TrialSpec(
-                campaign="payload", trial_id=f"{c}-{i:03d}", group=c, index=i, controller=c,
-                scenario=PAYLOAD_SCENARIO, mission=None, sitl_seed=sitl_seed,
-                overrides=(*short, *opt.extra_overrides), params={"events": events},
-            ))  # fmt: skip
-    return specs
+    return _per_controller(opt, "payload", PAYLOAD_SCENARIO, controllers, short,
+                           {"events": payload_events()})
 
 
 # --- grasp -----------------------------------------------------------------------------
