@@ -39,6 +39,22 @@ def client_port(conn: Any) -> int:
     return int(conn.port.getsockname()[1])
 
 
+def recv_logged(conn: Any, log: list[Any], latest: dict[str, Any], deadline: float) -> Any:
+    """The next good message from ``conn``, appended to ``log`` and kept in ``latest`` by
+    type; TimeoutError past ``deadline`` (monotonic s)."""
+    while True:
+        m = conn.recv_msg()
+        if m is not None:
+            if m.get_type() == "BAD_DATA":
+                continue
+            log.append(m)
+            latest[m.get_type()] = m
+            return m
+        if time.monotonic() > deadline:
+            raise TimeoutError("no message from the simulator")
+        conn.select(0.05)
+
+
 @contextmanager
 def running_sim(
     scenario: str = "default", gcs: bool = False, **config: Any
@@ -75,17 +91,7 @@ class Pilot:
     t_ms: int = -1
 
     def _recv(self, deadline: float) -> Any:
-        while True:
-            m = self.conn.recv_msg()
-            if m is not None:
-                if m.get_type() == "BAD_DATA":
-                    continue
-                self.log.append(m)
-                self.latest[m.get_type()] = m
-                return m
-            if time.monotonic() > deadline:
-                raise TimeoutError("no telemetry from the simulator")
-            self.conn.select(0.05)
+        return recv_logged(self.conn, self.log, self.latest, deadline)
 
     def wait_for(self, pred: Callable[[Any], bool]) -> Any:
         """Read telemetry until ``pred(msg)`` holds (without sending setpoints)."""
@@ -247,17 +253,7 @@ class ApPilot:
     _n: int = 0
 
     def _recv(self, deadline: float) -> Any:
-        while True:
-            m = self.conn.recv_msg()
-            if m is not None:
-                if m.get_type() == "BAD_DATA":
-                    continue
-                self.log.append(m)
-                self.latest[m.get_type()] = m
-                return m
-            if time.monotonic() > deadline:
-                raise TimeoutError("no answer from the simulator")
-            self.conn.select(0.05)
+        return recv_logged(self.conn, self.log, self.latest, deadline)
 
     def step(self, n: int = 1) -> None:
         """``n`` steps (see the class docstring)."""
