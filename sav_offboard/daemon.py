@@ -418,18 +418,17 @@ class Daemon:
         dt = self.period_s
         clock = self.clock
         next_t = clock.now()
-        first = True
         if self.options.fast:
             # A step token alone first: the first tick comes with the simulator's answer,
             # when the step it started is complete, not with whatever had arrived by the
             # time this loop began.
             self.fcu.send_timesync(next_t)
             self.fcu.connection.release_sends()
-            first = False
+        first = not self.options.fast
         last_status_t = -math.inf
         while True:
             if first:
-                now, first = clock.now(), False  # the token of this tick starts the stepping
+                now, first = clock.now(), False  # real time: the first tick at once
             else:
                 now = await clock.next_tick(next_t)
             jitter = 0.0 if self.options.fast else now - next_t
