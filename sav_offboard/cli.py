@@ -8,10 +8,12 @@ one offline, run an experiment campaign.
     sav-offboard replay LOG_DIR [--observer] [--controller ...] [--set KEY.PATH=VALUE]...
     sav-offboard experiment NAME [--trials N] [--seed S] [--jobs J] [--out DIR]
     sav-offboard keys generate FILE | keys provision --device URL [--key FILE]
+    sav-offboard sysid LOG... [--overlay-out FILE] [--figure PNG] [--json FILE]
 
 A thin dispatcher: the flight itself is ``sav_offboard.harness`` (with ``--sitl``) or
 the daemon; plots are ``sav_offboard.logs.plot``; replays ``sav_offboard.replay``;
-campaigns ``sav_offboard.experiments``; signing keys ``sav_offboard.keys``.
+campaigns ``sav_offboard.experiments``; signing keys ``sav_offboard.keys``;
+identification ``sav_offboard.sysid``.
 Each command imports what it needs only when it runs, so ``--help``, ``plot`` and
 ``experiment`` do not import the solver stack.
 """
@@ -59,7 +61,7 @@ class _DeviceMissing(Exception):
     """A device the config names does not exist (exit 4)."""
 
 _USAGE = """\
-sav-offboard [--config FILE] [--controller dompc|nmpc|pid] [--fast] [options]
+sav-offboard [--config FILE] [--overlay FILE]... [--controller dompc|nmpc|pid] [--fast]
        sav-offboard --version
        sav-offboard --sitl [--scenario NAME] [--mission NAME] [--seed S]
                            [--autopilot px4|ardupilot] [--fast] [--set KEY.PATH=VALUE]...
@@ -68,6 +70,7 @@ sav-offboard [--config FILE] [--controller dompc|nmpc|pid] [--fast] [options]
        sav-offboard replay LOG [--observer] [--config FILE] [--controller ...] [--set ...]
        sav-offboard experiment NAME [--trials N] [--seed S] [--jobs J] [--out DIR] ...
        sav-offboard keys generate FILE | provision --device URL [--key FILE]
+       sav-offboard sysid LOG... [--overlay-out FILE] [--figure PNG] [--json FILE]
 """
 
 _COMMANDS = """\
@@ -82,6 +85,9 @@ commands:
                with other weights or covariances if asked (sav-offboard replay --help)
   experiment   fly a campaign of SITL trials in parallel and report it
                (sav-offboard experiment --help)
+  sysid        identify the vehicle from flight logs (hover thrust, attitude time
+               constants, drag, mocap latency) and write a config overlay
+               (sav-offboard sysid --help)
   keys         MAVLink 2 signing: generate a key, provision it on the vehicle over a
                trusted link (sav-offboard keys --help)
 """
@@ -149,6 +155,9 @@ def _parser() -> argparse.ArgumentParser:
     d = p.add_argument_group("the daemon")
     d.add_argument("--config", type=Path, default=None, metavar="FILE",
                    help=f"daemon config (default {DEFAULT_CONFIG_PATH}; not with --sitl)")
+    d.add_argument("--overlay", type=Path, action="append", default=[], metavar="FILE",
+                   help="a partial config laid over --config (or the SITL's), e.g. what "
+                        "`sav-offboard sysid` writes; may be given more than once")
     d.add_argument("--controller", choices=("dompc", "nmpc", "pid"), default=None,
                    help="the controller (default: the config's)")
     speed = d.add_mutually_exclusive_group()
@@ -199,7 +208,7 @@ async def _fly(args: argparse.Namespace) -> dict[str, Any]:
         flight = SitlFlight(
             scenario=args.scenario, controller=args.controller, mission=args.mission,
             autopilot=args.autopilot, seed=args.seed, fast=args.fast, log_dir=args.log_dir,
-            overrides=tuple(args.set),
+            overlays=tuple(args.overlay), overrides=tuple(args.set),
         )  # fmt: skip
         status = _StatusLine()
         try:
@@ -213,7 +222,7 @@ async def _fly(args: argparse.Namespace) -> dict[str, Any]:
     from sav_offboard.daemon.driver import Daemon, DaemonOptions
     from sav_offboard.harness.flight import run_daemon
 
-    config = load_config(args.config or DEFAULT_CONFIG_PATH)
+    config = load_config(args.config or DEFAULT_CONFIG_PATH, args.overlay)
     if not Path(config.gripper.port).exists():
         raise _DeviceMissing(f"gripper: no device {config.gripper.port} (gripper.port)")
     if args.controller is not None:
@@ -282,6 +291,10 @@ def main(argv: list[str] | None = None) -> int:
         from sav_offboard.replay.cli import main as replay_main
 
         return replay_main(argv[1:])
+    if argv[:1] == ["sysid"]:
+        from sav_offboard.sysid.cli import main as sysid_main
+
+        return sysid_main(argv[1:])
     if argv[:1] == ["keys"]:
         from sav_offboard.keys.cli import main as keys_main
 

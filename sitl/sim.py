@@ -505,7 +505,8 @@ class Simulator:
             fcu = self.fcu
             # The plant has not moved since _tick_pre: this is the truth at t.
             p_ned, v_ned, q_ned_frd, w_frd = plant.state_floats
-            self.truth.observe(self._k * PHYSICS_DT_S, p_ned, v_ned)
+            self.truth.observe(self._k * PHYSICS_DT_S, p_ned, v_ned,
+                               lambda: plant.hover_thrust_norm)
             fcu.battery = plant.battery
             self._motor = fcu.control_step(
                 self._k * PHYSICS_DT_S, CONTROL_EVERY_TICKS * PHYSICS_DT_S,

@@ -9,7 +9,9 @@ clock, fed plain floats.
 
 from __future__ import annotations
 
+import contextlib
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -29,13 +31,17 @@ class TruthRecorder:
     max_height_m: float = 0.0
     max_distance_m: float = 0.0
     track: list[tuple[float, float, float, float]] = field(default_factory=list)
+    hover_track: list[tuple[float, float]] = field(default_factory=list)
     _airborne: bool = False
     _max_down_m_s: float = 0.0
     _next_track_s: float = 0.0
 
     def observe(self, t_s: float, p_ned: tuple[float, float, float],
-                v_ned: tuple[float, float, float]) -> None:
-        """One sample at sim time ``t_s`` (s): true position (m) and velocity (m/s), NED."""
+                v_ned: tuple[float, float, float],
+                hover_thrust: Callable[[], float] | None = None) -> None:
+        """One sample at sim time ``t_s`` (s): true position (m) and velocity (m/s), NED.
+        ``hover_thrust``: the true hover thrust now (normalised; asked for only at the
+        track's rate while in the air, the vehicle's mass and battery as they are)."""
         if self.start_ned_m is None:
             self.start_ned_m = (float(p_ned[0]), float(p_ned[1]), float(p_ned[2]))
         x0, y0, z0 = self.start_ned_m
@@ -56,17 +62,22 @@ class TruthRecorder:
                 self.touchdown_speeds_m_s.append(round(self._max_down_m_s, 4))
                 self._airborne, self._max_down_m_s = False, 0.0
         if t_s + 1e-9 >= self._next_track_s:
+            if hover_thrust is not None and self._airborne:
+                with contextlib.suppress(ValueError):  # a vehicle that cannot hover here
+                    self.hover_track.append((round(t_s, 3), round(hover_thrust(), 5)))
             self.track.append((round(t_s, 3), round(float(p_ned[0]), 4),
                                round(float(p_ned[1]), 4), round(float(p_ned[2]), 4)))
             self._next_track_s = t_s + 1.0 / self.track_hz
 
     def summary(self) -> dict[str, Any]:
         """JSON-ready: touchdown_speeds_m_s, max_height_m, max_distance_m (from the start,
-        m), in_air_at_end, track [[t_s, x, y, z], ...] (NED m)."""
+        m), in_air_at_end, track [[t_s, x, y, z], ...] (NED m), hover_thrust_track
+        [[t_s, hover thrust normalised], ...] in the air."""
         return {
             "touchdown_speeds_m_s": list(self.touchdown_speeds_m_s),
             "max_height_m": round(self.max_height_m, 4),
             "max_distance_m": round(self.max_distance_m, 4),
             "in_air_at_end": self._airborne,
             "track": [list(row) for row in self.track],
+            "hover_thrust_track": [list(row) for row in self.hover_track],
         }

@@ -12,6 +12,8 @@ SITL.
 from __future__ import annotations
 
 import re
+from collections.abc import Sequence
+from dataclasses import replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -103,40 +105,107 @@ def _read_yaml(text: str) -> tuple[Any, dict[str, int], list[Problem]]:
     return data, lines, duplicates
 
 
-def parse_yaml(text: str, source: str = "<config>") -> DaemonConfig:
-    """Parse and validate YAML ``text``; ``source`` names it in errors.
-
-    Raises ConfigFileError listing every mistake, one ``<source>:<line>: <key.path>:
-    <reason>`` per line.
-    """
+def _read_source(text: str, source: str) -> tuple[Any, dict[str, int], list[Problem]]:
+    """``_read_yaml`` with a YAML syntax error raised as a ConfigFileError of source."""
     try:
-        data, lines, problems = _read_yaml(text)
+        return _read_yaml(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         line = mark.line + 1 if mark is not None else None
         problem = getattr(exc, "problem", None) or str(exc)
         raise ConfigFileError(source, [Problem("", f"not valid YAML: {problem}", line)]) from None
+
+
+def _overlay(base: Any, over: Any, origins: dict[str, str], source: str, path: str) -> Any:
+    """``over`` laid on ``base``: mappings merged key by key, anything else replaced;
+    ``origins`` notes the source of every key path ``over`` sets."""
+    if isinstance(base, dict) and isinstance(over, dict):
+        merged = dict(base)
+        for key, value in over.items():
+            sub = join(path, str(key))
+            merged[key] = _overlay(base.get(key), value, origins, source, sub)
+        return merged
+    if path:
+        origins[path] = source
+        if isinstance(over, dict | list):
+            _note_all(over, path, origins, source)
+    return over
+
+
+def _note_all(data: Any, path: str, origins: dict[str, str], source: str) -> None:
+    items = data.items() if isinstance(data, dict) else (
+        (f"[{i}]", v) for i, v in enumerate(data))
+    for key, value in items:
+        sub = f"{path}{key}" if str(key).startswith("[") else join(path, str(key))
+        origins[sub] = source
+        if isinstance(value, dict | list):
+            _note_all(value, sub, origins, source)
+
+
+def _origin_of(path: str, origins: dict[str, str]) -> str | None:
+    """The overlay that set key ``path`` or the nearest key enclosing it, if one did."""
+    while path:
+        if path in origins:
+            return origins[path]
+        cut = max(path.rfind("."), path.rfind("["))
+        path = path[:cut] if cut > 0 else ""
+    return None
+
+
+def parse_yaml(text: str, source: str = "<config>",
+               overlays: Sequence[tuple[str, str]] = ()) -> DaemonConfig:
+    """Parse and validate YAML ``text``; ``source`` names it in errors. Each overlay,
+    (text, source) in order, is laid over it key by key (a mapping merged, any other
+    value replaced) before validation.
+
+    Raises ConfigFileError listing every mistake, one ``<source>:<line>: <key.path>:
+    <reason>`` per line, each in the file that set the key.
+    """
+    data, lines, problems = _read_source(text, source)
+    origins: dict[str, str] = {}
+    over_lines: dict[str, dict[str, int]] = {}
+    for over_text, over_source in overlays:
+        over, o_lines, o_problems = _read_source(over_text, over_source)
+        problems += [replace(p, file=over_source) for p in o_problems]
+        if not isinstance(over, dict):
+            problems.append(Problem("", "an overlay must be a mapping of config keys",
+                                    o_lines.get(""), over_source))
+            continue
+        data = _overlay(data, over, origins, over_source, "")
+        over_lines[over_source] = o_lines
     errors: list[ConfigError] = []
     config = read_config(data, source, errors)
-    problems += [Problem.of(error, _line_of(key_path(error), lines)) for error in errors]
+    for error in errors:
+        path = key_path(error)
+        origin = _origin_of(path, origins)
+        if origin is None:
+            problems.append(Problem.of(error, _line_of(path, lines)))
+        else:
+            problems.append(Problem.of(error, _line_of(path, over_lines[origin]), origin))
     if config is None or problems:
-        problems.sort(key=lambda p: p.line or 0)  # stable: the order found within a line
+        # stable: the order found within a line; the base file's problems first
+        problems.sort(key=lambda p: (p.file is not None, p.file or "", p.line or 0))
         raise ConfigFileError(source, problems)
     return config
 
 
-def load_config(path: str | Path) -> DaemonConfig:
-    """Read and validate the daemon's YAML file at ``path``.
+def _read_text(p: Path) -> str:
+    try:
+        return p.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigFileError(str(p), [Problem("(file)", f"cannot read: {exc}")]) from None
+
+
+def load_config(path: str | Path, overlays: Sequence[str | Path] = ()) -> DaemonConfig:
+    """Read and validate the daemon's YAML file at ``path``, with each overlay file (a
+    partial config, e.g. what ``sav-offboard sysid`` writes) laid over it in order.
 
     Raises ConfigFileError (a ConfigError, a ValueError) listing every mistake with the
     file, line, key path and why; an unreadable file is reported the same way.
     """
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigFileError(str(p), [Problem("(file)", f"cannot read: {exc}")]) from None
-    return parse_yaml(text, str(p))
+    over = [(_read_text(Path(o)), str(o)) for o in overlays]
+    return parse_yaml(_read_text(p), str(p), over)
 
 
 def default_config_text() -> str:

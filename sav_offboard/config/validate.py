@@ -77,14 +77,19 @@ class Problem:
     line: int | None = None
     """Line of the key in the file, 1-based (None: not known, the data was not read from
     a file)."""
+    file: str | None = None
+    """The file the key is in, when not the one the error is about (an overlay's)."""
 
     @classmethod
-    def of(cls, error: ConfigError, line: int | None = None) -> Problem:
-        """The problem ``error`` describes, found on ``line``."""
-        return cls(key_path(error) or "(top level)", error.reason, line)
+    def of(cls, error: ConfigError, line: int | None = None,
+           file: str | None = None) -> Problem:
+        """The problem ``error`` describes, found on ``line`` (of ``file``, if another)."""
+        return cls(key_path(error) or "(top level)", error.reason, line, file)
 
     def message(self, file: str) -> str:
-        """``<file>:<line>: <key.path>: <reason>`` (``<file>: ...`` without a line)."""
+        """``<file>:<line>: <key.path>: <reason>`` (``<file>: ...`` without a line); the
+        problem's own file, if it has one, instead of ``file``."""
+        file = self.file or file
         at = file if self.line is None else f"{file}:{self.line}"
         return ": ".join(part for part in (at, self.key_path, self.reason) if part)
 

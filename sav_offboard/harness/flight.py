@@ -29,7 +29,7 @@ from typing import Any
 from sav_offboard import package_version
 from sav_offboard.config import parse_config
 from sav_offboard.daemon.driver import Daemon, DaemonOptions
-from sav_offboard.harness.missions import apply_overrides, sitl_config
+from sav_offboard.harness.missions import apply_overrides, deep_merge, read_overlay, sitl_config
 from sav_offboard.harness.simulator import (
     GRIPPER_PTY,
     SITL_LOG,
@@ -57,7 +57,9 @@ class SitlFlight:
     scenario whose mission to fly (None: the scenario's own). autopilot: px4 | ardupilot.
     seed: the simulator's seed (None: the scenario's). fast: lock-step, accelerated and
     deterministic. log_dir: the flight logs' directory (None: in the working directory).
-    overrides: ``KEY.PATH=VALUE`` config settings, applied last."""
+    overlays: config overlay files (partial configs, e.g. what ``sav-offboard sysid``
+    writes), laid over the SITL's config in order. overrides: ``KEY.PATH=VALUE`` config
+    settings, applied last."""
 
     scenario: str
     controller: str | None = None
@@ -66,6 +68,7 @@ class SitlFlight:
     seed: int | None = None
     fast: bool = False
     log_dir: Path | None = None
+    overlays: tuple[Path, ...] = ()
     overrides: tuple[str, ...] = ()
 
 
@@ -112,6 +115,8 @@ async def _fly_once(flight: SitlFlight, status: Callable[[str], None] | None) ->
                        flight.autopilot)  # fmt: skip
     if flight.log_dir is not None:
         data["log"]["dir"] = str(flight.log_dir)
+    for path in flight.overlays:
+        data = deep_merge(data, read_overlay(path))
     data = apply_overrides(data, flight.overrides)
     config = parse_config(data, f"<sitl {flight.scenario}>")
     options = DaemonOptions(fast=flight.fast, status=status, scenario=flight.scenario,

@@ -97,6 +97,18 @@ def sitl_config(
     return deep_merge(data, wiring)
 
 
+def read_overlay(path: Path | str) -> dict[str, Any]:
+    """A config overlay file's mapping; ConfigError naming the file if it is unreadable,
+    not YAML or not a mapping."""
+    try:
+        data = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+        raise ConfigError("--overlay", f"{path}: cannot read: {exc}") from None
+    if not isinstance(data, dict):
+        raise ConfigError("--overlay", f"{path}: an overlay must be a mapping of config keys")
+    return data
+
+
 def apply_overrides(data: dict[str, Any], overrides: Iterable[str]) -> dict[str, Any]:
     """``KEY.PATH=VALUE`` settings (VALUE read as YAML) on top of a config dict, which is
     changed in place and returned. ConfigError for an item without ``=`` or a path
