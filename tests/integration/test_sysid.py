@@ -26,6 +26,14 @@ def test_sysid_recovers_the_simulators_truth(tmp_path: Path, world: str) -> None
     for key in checked:
         v = row["values"][key]
         assert abs(v["rel_error"]) <= TOLERANCE, (key, v)
+    if world == "circle-257g":
+        # a bare tlog (as any PX4 vehicle's, the autopilot's own estimate for position)
+        # gives the hover thrust and the lags too; it has no mocap, so no latency
+        ident = identify([load_series(Path(row["flight"]) / "mavlink.tlog")])
+        assert ident.latency is None
+        for key, est in (("hover_thrust_norm", ident.vertical.hover_thrust_norm),
+                         ("tau_roll_s", ident.roll.tau_s), ("tau_pitch_s", ident.pitch.tau_s)):
+            assert est.value == pytest.approx(row["values"][key]["truth"], rel=TOLERANCE), key
     if world == "draggy":
         # the overlay carries the drag as the daemon's model takes it: per unit of the
         # config's mass (1.002 kg, not the loaded 1.259 kg), the same acceleration

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -146,3 +147,23 @@ def test_an_estimate_is_pinned_only_when_narrow_and_plausible() -> None:
     assert not Row("x", Estimate(0.15, 0.05, 0.25), "s", 0.9, 0.0, 1.0).pinned
     assert not Row("x", Estimate(-0.1, -0.11, -0.09), "1/s", 0.9, 0.0, 5.0).pinned
     assert not Row("x", Estimate(0.15, math.nan, 0.16), "s", 0.9, 0.0, 1.0).pinned
+
+
+def test_a_log_without_what_the_fits_need_names_the_file_and_the_missing(
+        tmp_path: Path) -> None:
+    import struct
+
+    from pymavlink.dialects.v20 import common as mav
+
+    from sav_offboard.sysid.series import SeriesError, load_series
+
+    enc = mav.MAVLink(None, srcSystem=1, srcComponent=1)
+    path = tmp_path / "heartbeats.tlog"
+    with open(path, "wb") as f:
+        for i in range(200):
+            msg = mav.MAVLink_heartbeat_message(2, 12, 0, 0, 4, 3)
+            f.write(struct.pack(">Q", 1_700_000_000_000_000 + i * 10_000) + msg.pack(enc))
+    with pytest.raises(SeriesError, match=r"heartbeats\.tlog: needs ATTITUDE and LOCAL_POSITION_NED"):
+        load_series(path)
+    with pytest.raises(SeriesError, match="not a flight directory"):
+        load_series(tmp_path)
