@@ -163,7 +163,8 @@ def test_a_log_without_what_the_fits_need_names_the_file_and_the_missing(
         for i in range(200):
             msg = mav.MAVLink_heartbeat_message(2, 12, 0, 0, 4, 3)
             f.write(struct.pack(">Q", 1_700_000_000_000_000 + i * 10_000) + msg.pack(enc))
-    with pytest.raises(SeriesError, match=r"heartbeats\.tlog: needs ATTITUDE and LOCAL_POSITION_NED"):
+    with pytest.raises(SeriesError,
+                       match=r"heartbeats\.tlog: needs ATTITUDE and LOCAL_POSITION_NED"):
         load_series(path)
     with pytest.raises(SeriesError, match="not a flight directory"):
         load_series(tmp_path)
