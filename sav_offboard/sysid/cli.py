@@ -2,9 +2,9 @@
 
 Identifies the vehicle from one or more flight logs (flight directories of ours, or any
 PX4 / ArduPilot tlog) and prints the table; writes the daemon's config overlay, the fit's
-figure and the estimates as JSON when asked. Exit 0 when every estimate is pinned
-down, 1 when some are not (the overlay then holds only the others), 2 when the logs
-cannot be read or hold too little flight.
+figure and the estimates as JSON when asked. Exit 0 when every value the overlay
+carries is pinned down, 1 when some are not (the overlay then holds only the others),
+2 when the logs cannot be read or hold too little flight.
 """
 
 from __future__ import annotations
@@ -57,4 +57,4 @@ def main(argv: list[str]) -> int:
         print(f"figure: {figure(ident, series, args.figure)}")
     if args.json is not None:
         args.json.write_text(json.dumps(ident.as_dict(), indent=2) + "\n", encoding="utf-8")
-    return 0 if all(r.pinned for r in rows(ident)) else 1
+    return 0 if all(r.pinned for r in rows(ident) if r.in_overlay) else 1

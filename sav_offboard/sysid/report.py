@@ -28,7 +28,8 @@ not pinned down by the flights (fly more, or with more motion) and is left out."
 
 @dataclass(frozen=True)
 class Row:
-    """One line of the table: name, estimate, unit, R^2 of its fit, plausible range."""
+    """One line of the table: name, estimate, unit, R^2 of its fit, plausible range,
+    and whether the overlay carries it (the others are reported only)."""
 
     name: str
     estimate: Estimate
@@ -36,6 +37,7 @@ class Row:
     r2: float
     low: float
     high: float
+    in_overlay: bool = True
 
     @property
     def pinned(self) -> bool:
@@ -57,14 +59,16 @@ def rows(ident: Identification) -> list[Row]:
         Row("pitch time constant", ident.pitch.tau_s, "s", ident.pitch.fit.r2, 0.02, 1.0),
         Row("drag forward / mass", h.drag_per_s[0], "1/s", h.fits[0].r2, 0.0, 5.0),
         Row("drag right / mass", h.drag_per_s[1], "1/s", h.fits[1].r2, 0.0, 5.0),
-        Row("drag down / mass", v.drag_d_per_s, "1/s", v.fit.r2, 0.0, 5.0),
+        # in the overlay when pinned, 0 there otherwise (a climb and a descent rarely pin
+        # it): reported like the values that only inform
+        Row("drag down / mass", v.drag_d_per_s, "1/s", v.fit.r2, 0.0, 5.0, in_overlay=False),
     ]
     if v.hover_per_volt is not None:
         out.insert(1, Row("hover thrust per volt", v.hover_per_volt, "1/V", v.fit.r2,
-                          -0.5, 0.0))
+                          -0.5, 0.0, in_overlay=False))
     if ident.latency is not None:
         out.append(Row("mocap latency", ident.latency.latency_s, "s", ident.latency.r2,
-                       0.0, 0.5))
+                       0.0, 0.5, in_overlay=False))
     return out
 
 
@@ -75,7 +79,9 @@ def table(ident: Identification) -> str:
              f"{'':24s} {'estimate':>10s} {'95 % interval':>22s}  {'R^2':>5s}"]
     for r in rows(ident):
         e = r.estimate
-        mark = "" if r.pinned else "  not pinned down: left out of the overlay"
+        mark = ""
+        if not r.pinned:
+            mark = "  not pinned down" + (": left out of the overlay" if r.in_overlay else "")
         lines.append(f"{r.name:24s} {e.value:10.4f} [{e.low:9.4f}, {e.high:9.4f}] "
                      f"{r.unit:6s} {r.r2:5.2f}{mark}")
     rd, pd = ident.roll_with_dead_time, ident.pitch_with_dead_time
