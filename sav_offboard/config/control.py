@@ -114,8 +114,10 @@ class ObserverConfig(Section):
     """Initial disturbance variance after ``reset``, (m/s^2)^2."""
     hover_thrust_norm: float = HOVER_THRUST_NORM_DEFAULT
     """Normalised hover thrust used for t_m = thrust_norm / hover_thrust_norm * g."""
-    d_limit_m_s2: float = 4.0
-    """Clamp of each axis of the world-frame output d_ned, m/s^2 (authors' value)."""
+    d_limit_m_s2: float | None = None
+    """Clamp of each axis of the world-frame output d_ned, m/s^2; None: the vehicle's
+    thrust margin, g / hover_thrust_norm - g (what full thrust can cancel beyond its
+    weight; the authors' 4.0 capped a 1 kg vehicle's payload at about 400 g)."""
     p_limit_m: float = 1000.0
     """A position component beyond this magnitude is rejected, m."""
     v_limit_m_s: float = 50.0
@@ -127,6 +129,13 @@ class ObserverConfig(Section):
     max_dt_s: float = 0.1
     """Longer prediction steps are cut to this, s (a stalled loop must not blow up P)."""
 
+    @property
+    def d_limit_used_m_s2(self) -> float:
+        """The clamp in use, m/s^2: d_limit_m_s2, or the thrust margin when it is None."""
+        if self.d_limit_m_s2 is not None:
+            return self.d_limit_m_s2
+        return GRAVITY_M_S2 / self.hover_thrust_norm - GRAVITY_M_S2
+
     def check(self, c: Checks) -> None:
         _check_dt(c, self.dt_s)
         for name in ("q_p_exp", "q_v_exp", "r_p_exp", "r_v_exp", "r_a_exp"):
@@ -134,7 +143,10 @@ class ObserverConfig(Section):
         c.that(all(0 < v <= 12 for v in self.q_d_exp), "q_d_exp", "each must be in (0, 12]")
         c.positive("p0_var_m2", "v0_var_m2_s2", "d0_var_m2_s4")
         _check_hover(c, self.hover_thrust_norm)
-        c.positive("d_limit_m_s2", "p_limit_m", "v_limit_m_s", "a_limit_m_s2")
+        c.positive("p_limit_m", "v_limit_m_s", "a_limit_m_s2")
+        c.that(self.d_limit_m_s2 is None or (math.isfinite(self.d_limit_m_s2)
+                                            and self.d_limit_m_s2 > 0),
+               "d_limit_m_s2", "must be > 0, or null for the thrust margin")
         c.that(0 < self.q_norm_tol < 0.5, "q_norm_tol", "must be in (0, 0.5)")
         c.that(math.isfinite(self.max_dt_s) and self.max_dt_s >= self.dt_s, "max_dt_s",
                "must be >= dt_s")

@@ -22,6 +22,11 @@ class Controller(Protocol):
         Never raises on bad numbers: a safe command says why instead (``status``)."""
         ...
 
+    def reset(self) -> None:
+        """Forget what the controller carries between steps (integrators, a solver's
+        iterate): the next command starts afresh."""
+        ...
+
 
 def make_controller(kind: ControllerKind, core: CoreConfig) -> Controller:
     """The controller of ``kind`` with the ``pid`` or ``nmpc`` section of ``core``.

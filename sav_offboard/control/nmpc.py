@@ -47,6 +47,7 @@ from sav_offboard.control.nmpc_model import (
     feedforward,
 )
 from sav_offboard.control.reference import Reference
+from sav_offboard.control.saturation import prioritise_vertical, thrust_acc_max
 from sav_offboard.control.types import (
     AttitudeThrustCommand,
     CommandStatus,
@@ -145,6 +146,8 @@ class Nmpc:
         self._n = self.spec.horizon_steps
         self._g = GRAVITY_M_S2
         self._hover = self.config.hover_thrust_norm
+        self._thrust_max_m_s2 = min(self.config.thrust_acc_max_m_s2,
+                                    thrust_acc_max(self._hover, GRAVITY_M_S2))
         self._shift = min(1.0, self.config.dt_s / self.spec.stage_dt_s)
         self._lo = self.spec.u_lower
         self._hi = self.spec.u_upper
@@ -253,6 +256,9 @@ class Nmpc:
         roll_cmd = min(max(roll_cmd, lo[0]), hi[0])
         pitch_cmd = min(max(pitch_cmd, lo[1]), hi[1])
         thrust = min(max(thrust, lo[2]), hi[2])
+        # beyond full collective the vehicle keeps its height and the tilt gives way
+        roll_cmd, pitch_cmd, thrust = prioritise_vertical(
+            roll_cmd, pitch_cmd, thrust, self._thrust_max_m_s2)
         return AttitudeThrustCommand(
             roll_rad=roll_cmd,
             pitch_rad=pitch_cmd,

@@ -330,6 +330,7 @@ class DisturbanceObserver:
 
     def __init__(self, config: ObserverConfig | None = None) -> None:
         self.config = config or ObserverConfig()
+        self._d_limit_m_s2 = self.config.d_limit_used_m_s2
         c = self.config
         self._g = GRAVITY_M_S2
         self._hover_acc = c.hover_acc_m_s2  # a property of the config: read once
@@ -603,7 +604,7 @@ class DisturbanceObserver:
     def _estimate(self, rot: Rot, rejected: tuple[RejectReason, ...]) -> ObserverEstimate:
         x = self._x
         dx, dy, dz = x[6], x[7], x[8]
-        lim = self.config.d_limit_m_s2
+        lim = self._d_limit_m_s2
         wx = rot[0] * dx + rot[1] * dy + rot[2] * dz
         wy = rot[3] * dx + rot[4] * dy + rot[5] * dz
         wz = rot[6] * dx + rot[7] * dy + rot[8] * dz

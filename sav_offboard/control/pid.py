@@ -24,6 +24,7 @@ import numpy as np
 
 from sav_offboard.config.control import PidConfig
 from sav_offboard.control.reference import Reference, ReferenceHorizon
+from sav_offboard.control.saturation import thrust_acc_max
 from sav_offboard.control.types import (
     AttitudeThrustCommand,
     CommandStatus,
@@ -77,6 +78,9 @@ class PidController:
         # velocity-loop time constant once the output saturates
         self._k_aw = 2.0 / np.maximum(self._kp_vel, 1e-3)
         self._tan_tilt = math.tan(c.tilt_max_rad)
+        # what full collective gives, if less than the configured bound
+        self._thrust_max_m_s2 = min(c.thrust_acc_max_m_s2,
+                                    thrust_acc_max(c.hover_thrust_norm, self._g))
         self.reset()
 
     def reset(self) -> None:
@@ -198,8 +202,9 @@ class PidController:
         """Vertical first: keep the upward part within [min, max], then cut the horizontal
         part to the tilt limit and to the thrust left over."""
         c = self.config
-        up = min(max(-float(thrust_ned[2]), c.thrust_acc_min_m_s2), c.thrust_acc_max_m_s2)
-        xy_max = min(up * self._tan_tilt, math.sqrt(max(c.thrust_acc_max_m_s2**2 - up * up, 0.0)))
+        t_max = self._thrust_max_m_s2
+        up = min(max(-float(thrust_ned[2]), c.thrust_acc_min_m_s2), t_max)
+        xy_max = min(up * self._tan_tilt, math.sqrt(max(t_max**2 - up * up, 0.0)))
         tx, ty = float(thrust_ned[0]), float(thrust_ned[1])
         n_xy = math.hypot(tx, ty)
         if n_xy > xy_max:

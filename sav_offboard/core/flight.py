@@ -36,6 +36,7 @@ from sav_offboard.control.types import (
 from sav_offboard.core.restart import FOUND_ARMED, GuardStep, StartGuard
 from sav_offboard.core.snapshot import TelemetrySnapshot
 from sav_offboard.core.stats import FlightStats
+from sav_offboard.core.stuck import StuckDetector
 from sav_offboard.frames import GRAVITY_M_S2, FloatArray, quat_to_euler
 from sav_offboard.logs.flightlog import ControllerRecord
 from sav_offboard.mission.machine import Mission
@@ -140,6 +141,7 @@ class FlightCore:
         """A grasp passed its checks (added mass), not pressure alone."""
         self._last_tick_s = -math.inf
         self._observer_aloft = False
+        self._stuck = StuckDetector()
         self._last_d_ned: FloatArray | None = None  # the last applied, held in the landing
         self._last_command: AttitudeThrustCommand | None = None
         self._trouble: CommandStatus | None = None
@@ -224,6 +226,14 @@ class FlightCore:
         elif out.state is not MissionState.LAND:
             self._last_d_ned = None
         cmd, ref_sample = self._command(out, state, d_ned, snap.idle_thrust_norm)
+        if self._stuck_now(now_s, out, state, ref_sample, cmd):
+            # start the observer and the controller afresh, and command again from there
+            if state is not None:
+                self.observer.reset(state.p_ned, state.v_ned)
+            self.controller.reset()
+            self._last_d_ned = None
+            d_ned = np.zeros(3)
+            cmd, ref_sample = self._command(out, state, d_ned, snap.idle_thrust_norm)
         self._last_command = cmd if cmd is not None else self._last_command
         if out.failsafe is not None:
             log.warning("failsafe: %s", out.failsafe.value)
@@ -267,6 +277,21 @@ class FlightCore:
         return TickOutput(
             cmd, self._requests(now_s, out), out.gripper_pwm_us, record, status, out.done
         )
+
+    def _stuck_now(self, now_s: float, out: MissionOutput, state: VehicleState | None,
+                   ref: ReferenceSample | None, cmd: AttitudeThrustCommand | None) -> bool:
+        """Is the tracking controller found stuck at this tick (``core/stuck.py``)?"""
+        if out.command_mode is not CommandMode.TRACK or state is None or ref is None \
+                or cmd is None:
+            self._stuck.clear()
+            return False
+        below_m = float(state.p_ned[2] - ref.p_ned[2])  # NED: the reference higher
+        stuck = self._stuck.step(now_s, below_m, -float(state.v_ned[2]), cmd.thrust_acc_m_s2)
+        if stuck:
+            log.warning("controller stuck at %.2f m below its reference with %.1f m/s^2 of "
+                        "thrust: observer and controller started afresh (episode %d)",
+                        below_m, cmd.thrust_acc_m_s2, self._stuck.episodes)
+        return stuck
 
     def _found_armed(self, now_s: float, snap: TelemetrySnapshot, guard: GuardStep) -> TickOutput:
         """A tick of a vehicle found armed at start: no setpoint, no arming, the gripper

@@ -46,10 +46,14 @@ circle-257g:
 payload-634g:
   # 337 g + 257 g on a 1.002 kg vehicle. The observer's model has the vehicle's mass m, so
   # it settles at g * dm / m = 5.8 m/s^2 for the 594 g (not g * dm / (m + dm) = 3.7), plus
-  # the thrust model's error at 60 % more thrust: past the authors' 4 m/s^2 clamp, and at
-  # 6 the estimate sat on the clamp and the vehicle hung 5-11 cm low.
-  control: {observer: {<<: *sitl_observer, d_limit_m_s2: 8.0}}
+  # the thrust model's error at 60 % more thrust: past the authors' 4 m/s^2 clamp (the
+  # clamp is now the thrust margin, g / hover - g: 9.8 m/s^2 at the FCU's 0.50).
+  control: {observer: *sitl_observer}
   mission: {kind: hover, hover: {duration_s: 70.0}}
+thrust-limit:
+  # a hover low over the floor, the load hung in it (at 22 s, some 8 s into the hover)
+  control: {observer: *sitl_observer}
+  mission: {kind: hover, takeoff: {altitude_m: 0.5}, hover: {duration_s: 30.0}}
 grasp-tube:
   control: {observer: *sitl_observer}
   mission:

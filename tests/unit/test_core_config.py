@@ -31,7 +31,10 @@ def test_defaults_are_the_papers():
     assert len(n.q_diag) == 8 and len(n.q_terminal_diag) == 8 and len(n.r_diag) == 3
     o = ObserverConfig()
     assert (o.dt_s, o.q_p_exp, o.q_v_exp, o.q_d_exp) == (0.01, 2.0, 2.0, (4.2, 4.2, 3.5))
-    assert (o.r_p_exp, o.r_v_exp, o.r_a_exp, o.d_limit_m_s2) == (4.0, 4.0, 2.0, 4.0)
+    assert (o.r_p_exp, o.r_v_exp, o.r_a_exp, o.d_limit_m_s2) == (4.0, 4.0, 2.0, None)
+    # the clamp is the thrust margin: at the default hover thrust 0.31, 2.2 g of it
+    assert o.d_limit_used_m_s2 == pytest.approx(9.80665 / 0.31 - 9.80665)
+    assert ObserverConfig(d_limit_m_s2=4.0).d_limit_used_m_s2 == 4.0
     assert (o.p_limit_m, o.v_limit_m_s, o.a_limit_m_s2) == (1000.0, 50.0, 160.0)
     r = ReferenceConfig()
     assert (r.circle_radius_m, r.circle_speed_m_s, r.circle_altitude_m) == (1.8, 2.0, 1.0)

@@ -405,7 +405,7 @@ def test_covariance_stays_symmetric_positive_definite(seed):
 
 
 def test_world_output_is_clamped_but_the_state_is_not():
-    obs = DisturbanceObserver()
+    obs = DisturbanceObserver(ObserverConfig(d_limit_m_s2=4.0))
     obs.reset(np.zeros(3), np.zeros(3), d_frd=[6.0, -1.0, -5.0])
     q = euler_to_quat(0.0, 0.0, math.pi / 2)  # yaw 90 deg: FRD x is NED y
     est = obs.step(DT, q, HOVER, Measurement())
@@ -530,3 +530,12 @@ def test_public_solve_fallback_gives_the_same_filter(monkeypatch):
     for (x_f, p_f), (x_p, p_p) in zip(fast, public, strict=True):
         assert x_f == pytest.approx(x_p, rel=1e-12, abs=1e-14)
         assert p_f == pytest.approx(p_p, rel=1e-10, abs=1e-18)
+
+
+def test_the_default_clamp_is_the_thrust_margin():
+    # hover at 0.62 of full thrust: full thrust cancels 0.6 g beyond the weight
+    obs = DisturbanceObserver(ObserverConfig(hover_thrust_norm=0.62))
+    obs.reset(np.zeros(3), np.zeros(3), d_frd=[0.0, 0.0, 9.0])
+    est = obs.step(DT, euler_to_quat(0.0, 0.0, 0.0), 0.62, Measurement())
+    assert est.d_ned[2] == pytest.approx(G / 0.62 - G)
+    assert est.d_saturated
