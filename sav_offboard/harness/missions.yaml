@@ -51,9 +51,10 @@ payload-634g:
   control: {observer: *sitl_observer}
   mission: {kind: hover, hover: {duration_s: 70.0}}
 thrust-limit:
-  # a hover low over the floor, the load hung in it (at 22 s, some 8 s into the hover)
+  # a hover low over the floor, the load hung in it (at 40 s: in the hover on both
+  # autopilots, ArduCopter arming some 15 s later than PX4)
   control: {observer: *sitl_observer}
-  mission: {kind: hover, takeoff: {altitude_m: 0.5}, hover: {duration_s: 30.0}}
+  mission: {kind: hover, takeoff: {altitude_m: 0.5}, hover: {duration_s: 45.0}}
 grasp-tube:
   control: {observer: *sitl_observer}
   mission:

@@ -8,7 +8,7 @@
 version: 1
 extends: hover
 description: "Heavier airframe, tired battery, wind, 450 g hung at 0.5 m: near full thrust"
-duration_s: 70.0
+duration_s: 100.0
 
 vehicle:
   mass_kg: 1.15
@@ -21,7 +21,7 @@ env:
     gust_std_m_s: [0.4, 0.4, 0.1]
 
 payload_events:
-  - t_s: 22.0
+  - t_s: 40.0
     action: attach
     name: weight-450g
     mass_kg: 0.45
