@@ -36,13 +36,18 @@ hover-offboard-loss:
   mission: {kind: hover, hover: {duration_s: 20.0}}
 circle-257g:
   control: {observer: *sitl_observer}
-  mission:
+  mission: &circle_257g_mission
     kind: trajectory
     # The observer test compares controllers on the same path: an NMPC that sags under
     # the unknown load still flies the circle (the paper's flew it ~0.5 m low).
     tolerance: {position_m: 1.2}
     reference: {circle_center_ne_m: [0.0, 0.0], circle_radius_m: 1.8, circle_speed_m_s: 2.0,
                 circle_altitude_m: 1.0, circle_laps: 3.0}
+# The same circle on a draggy airframe (PX4 SIH's 1.0 N/(m/s)); the drag is not configured
+# here: an operator who has identified it sets control.vehicle.drag_n_s_m (docs/config.md).
+circle-257g-drag:
+  control: {observer: *sitl_observer}
+  mission: *circle_257g_mission
 payload-634g:
   # 337 g + 257 g on a 1.002 kg vehicle. The observer's model has the vehicle's mass m, so
   # it settles at g * dm / m = 5.8 m/s^2 for the 594 g (not g * dm / (m + dm) = 3.7), plus

@@ -3,6 +3,7 @@ refused with the file and the key named."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -87,6 +88,19 @@ def test_circle_257g_carries_the_load_off_centre_from_takeoff() -> None:
     ref = mission_overlays()["circle-257g"]["mission"]["reference"]
     assert (ref["circle_radius_m"], ref["circle_speed_m_s"], ref["circle_altitude_m"],
             ref["circle_laps"]) == (1.8, 2.0, 1.0, 3.0)
+
+
+def test_circle_257g_drag_is_circle_257g_with_px4_sihs_linear_drag() -> None:
+    # SIH_KDV = 1.0 N/(m/s), -KDV * v in the world frame: the same on every body axis
+    drag, base = load_scenario("circle-257g-drag"), load_scenario("circle-257g")
+    assert drag.vehicle.drag_frd_n_s_m == (1.0, 1.0, 1.0)
+    assert base.vehicle.drag_frd_n_s_m == (0.18, 0.18, 0.30)
+    assert dataclasses.replace(drag.vehicle, drag_frd_n_s_m=base.vehicle.drag_frd_n_s_m) \
+        == base.vehicle
+    assert (drag.env, drag.noise, drag.payload_events, drag.seed) == (
+        base.env, base.noise, base.payload_events, base.seed)
+    missions = mission_overlays()
+    assert missions["circle-257g-drag"] == missions["circle-257g"]
 
 
 def test_payload_634g_adds_the_box_then_the_load_then_removes_them() -> None:
