@@ -55,6 +55,11 @@ def _check_thrust_acc(c: Checks, min_m_s2: float, max_m_s2: float) -> None:
            "thrust_acc_max_m_s2", "must exceed thrust_acc_min_m_s2 and g")
 
 
+def _check_drag(c: Checks, name: str, drag: tuple[float, ...]) -> None:
+    c.that(len(drag) == 3 and all(math.isfinite(k) and k >= 0 for k in drag), name,
+           "must be 3 numbers >= 0 (FRD x, y, z)")
+
+
 def _check_tilt(c: Checks, tilt_max_deg: float) -> None:
     c.that(0 < tilt_max_deg < 90, "tilt_max_deg", "must be in (0, 90) deg")
 
@@ -66,7 +71,13 @@ class VehicleConfig(Section):
     SECTION: ClassVar[str] = "vehicle"
 
     mass_kg: float = 1.002
-    """Take-off mass with the gripper, kg (informational: the models are mass-normalised)."""
+    """Take-off mass with the gripper, kg (the models are mass-normalised: it only turns
+    ``drag_frd_n_s_m`` into an acceleration)."""
+    drag_frd_n_s_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Identified linear airframe drag per body FRD axis, N/(m/s): the force -K v_frd on
+    the body-frame velocity. Zeros: none (the paper's model). Otherwise the NMPC predicts
+    with it and the observer estimates the disturbance beyond it, both with
+    ``drag_frd_n_s_m / mass_kg`` (1/s)."""
     hover_thrust_norm: float = HOVER_THRUST_NORM_DEFAULT
     """Normalised thrust (0..1) that holds the unloaded vehicle at hover."""
     hover_thrust_source: str = "config"
@@ -75,9 +86,17 @@ class VehicleConfig(Section):
 
     def check(self, c: Checks) -> None:
         c.positive("mass_kg")
+        _check_drag(c, "drag_frd_n_s_m", self.drag_frd_n_s_m)
         _check_hover(c, self.hover_thrust_norm)
         c.that(self.hover_thrust_source in ("config", "fcu"), "hover_thrust_source",
                'must be "config" or "fcu"')
+
+    @property
+    def drag_1_s(self) -> tuple[float, float, float]:
+        """Mass-normalised linear drag per FRD axis, 1/s: drag_frd_n_s_m / mass_kg."""
+        kx, ky, kz = self.drag_frd_n_s_m
+        m = self.mass_kg
+        return (kx / m, ky / m, kz / m)
 
 
 @dataclass(frozen=True)
@@ -126,9 +145,13 @@ class ObserverConfig(Section):
     """An attitude quaternion whose norm differs from 1 by more than this is rejected."""
     max_dt_s: float = 0.1
     """Longer prediction steps are cut to this, s (a stalled loop must not blow up P)."""
+    drag_frd_1_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Linear drag per FRD axis over the mass, 1/s: ``vehicle.drag_frd_n_s_m /
+    vehicle.mass_kg``, copied from the vehicle section (set there). Zeros: none."""
 
     def check(self, c: Checks) -> None:
         _check_dt(c, self.dt_s)
+        _check_drag(c, "drag_frd_1_s", self.drag_frd_1_s)
         for name in ("q_p_exp", "q_v_exp", "r_p_exp", "r_v_exp", "r_a_exp"):
             c.that(0 < getattr(self, name) <= 12, name, "must be in (0, 12]")
         c.that(all(0 < v <= 12 for v in self.q_d_exp), "q_d_exp", "each must be in (0, 12]")
@@ -262,9 +285,14 @@ class NmpcConfig(Section):
     """Solver backend: "acados" (SQP-RTI, HPIPM) or "casadi"."""
     dt_s: float = 0.01
     """Control period, s (the NMPC is solved at 100 Hz)."""
+    drag_frd_1_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Linear drag per FRD axis over the mass, 1/s, in the prediction model:
+    ``vehicle.drag_frd_n_s_m / vehicle.mass_kg``, copied from the vehicle section (set
+    there). Zeros: none (the paper's model)."""
 
     def check(self, c: Checks) -> None:
         c.that(1 <= self.horizon_steps <= 200, "horizon_steps", "must be in [1, 200]")
+        _check_drag(c, "drag_frd_1_s", self.drag_frd_1_s)
         c.positive("horizon_s")
         for name, n in (("q_diag", 8), ("q_terminal_diag", 8), ("r_diag", 3)):
             weights = getattr(self, name)
@@ -294,6 +322,7 @@ class NmpcConfig(Section):
 
 
 _HOVER_SECTIONS = ("observer", "pid", "nmpc")
+_DRAG_SECTIONS = ("observer", "nmpc")
 CORE_SECTIONS = ("vehicle", "observer", "pid", "nmpc", "reference")
 
 
@@ -318,6 +347,11 @@ class CoreConfig(Section):
             c.that(getattr(self, name).hover_thrust_norm == hover, f"{name}.hover_thrust_norm",
                    f"differs from vehicle.hover_thrust_norm ({hover}): "
                    + SetOnce(hover, "vehicle.hover_thrust_norm").reason)
+        drag = self.vehicle.drag_1_s
+        for name in _DRAG_SECTIONS:
+            c.that(tuple(getattr(self, name).drag_frd_1_s) == drag, f"{name}.drag_frd_1_s",
+                   f"differs from vehicle.drag_frd_n_s_m / vehicle.mass_kg ({drag}): "
+                   + SetOnce(drag, "vehicle.drag_frd_n_s_m").reason)
 
     def with_hover_thrust(self, hover_thrust_norm: float) -> CoreConfig:
         """The same configuration with another hover thrust (normalised), in every section
@@ -376,8 +410,10 @@ def build_core(
     if dt_s is not None:
         shared["dt_s"] = dt_s
     sections: dict[str, Any] = {"vehicle": vehicle}
+    drag = {"drag_frd_1_s": SetOnce(vehicle.drag_1_s, "vehicle.drag_frd_n_s_m")}
     for name, cls in (("observer", ObserverConfig), ("pid", PidConfig), ("nmpc", NmpcConfig)):
-        sections[name] = build(cls, raw.get(name), join(where, name), errors, copied=shared)
+        copied = shared | drag if name in _DRAG_SECTIONS else shared
+        sections[name] = build(cls, raw.get(name), join(where, name), errors, copied=copied)
     sections["reference"] = (
         reference if reference is not None
         else build(ReferenceConfig, raw.get("reference"), join(where, "reference"), errors)

@@ -20,6 +20,11 @@ call) solves on the reference's horizon from t_s. Per call it:
 ``stage_dt_s`` apart, the first at the current time. ``yaw_rad`` overrides the yaw of every
 stage (the heading to hold); by default the reference's yaw is used.
 
+With linear drag configured (``NmpcConfig.drag_frd_1_s``, from the vehicle section) the
+model has the drag term and the feed-forward holds the drag at the reference velocity;
+d_ned is then the disturbance beyond drag (the observer estimates it so, with the same
+drag).
+
 Defaults (``NmpcConfig``): N = 20 over 1.0 s, RK4 (one step per interval), tilt +-45 deg,
 thrust [0, 20] m/s^2, the authors' weights. Input references are the feed-forward, so the
 input weights penalise deviation from the trajectory's own attitude and thrust. With
@@ -88,7 +93,10 @@ def ocp_spec(config: NmpcConfig) -> OcpSpec:
         horizon_steps=config.horizon_steps,
         stage_dt_s=config.stage_dt_s,
         model=ModelParams(
-            tau_roll_s=config.tau_phi_s, tau_pitch_s=config.tau_theta_s, gravity_m_s2=GRAVITY_M_S2
+            tau_roll_s=config.tau_phi_s,
+            tau_pitch_s=config.tau_theta_s,
+            gravity_m_s2=GRAVITY_M_S2,
+            drag_frd_1_s=config.drag_frd_1_s,
         ),
         weights=CostWeights.from_diagonals(config.q_diag, config.q_terminal_diag, config.r_diag),
         tilt_max_rad=config.tilt_max_rad,
@@ -149,6 +157,7 @@ class Nmpc:
         self._lo = self.spec.u_lower
         self._hi = self.spec.u_upper
         self._d_zero = [0.0, 0.0, 0.0]
+        self._drag = self.spec.model.drag_frd_1_s if self.spec.model.has_drag else None
         self.failures = 0
         """Number of calls that returned a safe command."""
 
@@ -333,6 +342,8 @@ class Nmpc:
             self.spec.thrust_min_m_s2,
             self.spec.thrust_max_m_s2,
             self._g,
+            rv,
+            self._drag,
         )
         y_ref = s.y_ref
         y_ref[:, 0:3] = rp

@@ -7,8 +7,14 @@ d_ned is the disturbance acceleration from the observer, refreshed every step.
 
     dp = v
     dv = R(roll, pitch, yaw) (0, 0, -thrust_acc) + (0, 0, g) + d_ned      (NED world, FRD body)
+         [- R K R^T v, with linear drag]
     droll  = (roll_cmd - roll) / tau_roll
     dpitch = (pitch_cmd - pitch) / tau_pitch
+
+The bracketed term is an option, off by default (the paper's model exactly): linear
+airframe drag, K = diag(drag_frd_1_s) the mass-normalised drag per FRD axis (1/s), on the
+velocity (still air). With it d_ned is the disturbance beyond drag, held over the horizon,
+while the drag turns with the predicted velocity (a draggy airframe on a circle).
 
 Cost: least squares on y = [p, v, roll, pitch, u] (11) minus y_ref over the stages,
 weighted by W and by the step length (as acados scales the stage cost), plus a terminal
@@ -37,6 +43,9 @@ NY_E = NX
 
 IDX_ROLL, IDX_PITCH = 6, 7
 IDX_THRUST = 2
+_DRAG_FF_ITERATIONS = 6
+"""Solves of the feed-forward with drag unequal per axis: from level, the attitude's effect
+on the body-frame drag converges to about 1e-5 m/s^2 at 2.5 m/s and 40 degrees."""
 
 
 @dataclass(frozen=True)
@@ -45,11 +54,19 @@ class ModelParams:
 
     tau_roll_s, tau_pitch_s: first-order time constants of the inner attitude loop, s.
     gravity_m_s2: gravity, m/s^2 (positive; +z in NED).
+    drag_frd_1_s: linear drag per FRD axis over the mass, 1/s (N/(m/s) per kg); zeros
+    (the default) leave the term out of the model altogether.
     """
 
     tau_roll_s: float = 0.152
     tau_pitch_s: float = 0.141
     gravity_m_s2: float = GRAVITY_M_S2
+    drag_frd_1_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    @property
+    def has_drag(self) -> bool:
+        """Whether the model has the drag term."""
+        return any(k != 0.0 for k in self.drag_frd_1_s)
 
 
 @dataclass(frozen=True)
@@ -113,18 +130,54 @@ def thrust_axis_ned(roll: Any, pitch: Any, yaw: Any, lib: Any = ca) -> Any:
     return (cy * sp * cr + sy * sr, sy * sp * cr - cy * sr, cp * cr)
 
 
+def rotation_ned_frd(roll: Any, pitch: Any, yaw: Any, lib: Any = ca) -> tuple[Any, ...]:
+    """R (FRD into NED) of ZYX Euler angles as 9 entries, row-major; ``lib`` is casadi
+    or numpy (element-wise on arrays). Its last column is :func:`thrust_axis_ned`."""
+    cr, sr = lib.cos(roll), lib.sin(roll)
+    cp, sp = lib.cos(pitch), lib.sin(pitch)
+    cy, sy = lib.cos(yaw), lib.sin(yaw)
+    return (
+        cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr,
+        sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr,
+        -sp, cp * sr, cp * cr,
+    )  # fmt: skip
+
+
+def drag_acc_ned(
+    v_ned: Any, roll: Any, pitch: Any, yaw: Any, drag_frd_1_s: Any, lib: Any = ca
+) -> tuple[Any, Any, Any]:
+    """Linear drag acceleration -R K R^T v (3 entries, NED, m/s^2) for the velocity
+    v_ned (3 entries, m/s) at that attitude (rad) with K = diag(drag_frd_1_s) (1/s);
+    ``lib`` is casadi or numpy (element-wise on arrays)."""
+    r = rotation_ned_frd(roll, pitch, yaw, lib)
+    vx, vy, vz = v_ned[0], v_ned[1], v_ned[2]
+    kx, ky, kz = drag_frd_1_s
+    fx = -kx * (r[0] * vx + r[3] * vy + r[6] * vz)
+    fy = -ky * (r[1] * vx + r[4] * vy + r[7] * vz)
+    fz = -kz * (r[2] * vx + r[5] * vy + r[8] * vz)
+    return (
+        r[0] * fx + r[1] * fy + r[2] * fz,
+        r[3] * fx + r[4] * fy + r[5] * fz,
+        r[6] * fx + r[7] * fy + r[8] * fz,
+    )
+
+
 def continuous_dynamics(x: Any, u: Any, p: Any, params: ModelParams) -> ca.SX:
     """dx/dt (8,) of the prediction model for CasADi x (8,), u (3,), p (4,)."""
     zx, zy, zz = thrust_axis_ned(x[IDX_ROLL], x[IDX_PITCH], p[0])
     thrust = u[IDX_THRUST]
     g = params.gravity_m_s2
+    ax, ay, az = -thrust * zx + p[1], -thrust * zy + p[2], -thrust * zz + g + p[3]
+    if params.has_drag:
+        dx, dy, dz = drag_acc_ned(x[3:6], x[IDX_ROLL], x[IDX_PITCH], p[0], params.drag_frd_1_s)
+        ax, ay, az = ax + dx, ay + dy, az + dz
     return ca.vertcat(
         x[3],
         x[4],
         x[5],
-        -thrust * zx + p[1],
-        -thrust * zy + p[2],
-        -thrust * zz + g + p[3],
+        ax,
+        ay,
+        az,
         (u[0] - x[IDX_ROLL]) / params.tau_roll_s,
         (u[1] - x[IDX_PITCH]) / params.tau_pitch_s,
     )
@@ -152,14 +205,19 @@ def dynamics_np(x: FloatArray, u: FloatArray, p: FloatArray, params: ModelParams
     """Numpy twin of :func:`continuous_dynamics`: dx/dt (8,) for x (8,), u (3,), p (4,)."""
     zx, zy, zz = thrust_axis_ned(x[IDX_ROLL], x[IDX_PITCH], p[0], lib=np)
     thrust = u[IDX_THRUST]
+    drag = (
+        drag_acc_ned(x[3:6], x[IDX_ROLL], x[IDX_PITCH], p[0], params.drag_frd_1_s, lib=np)
+        if params.has_drag
+        else (0.0, 0.0, 0.0)
+    )
     return np.array(
         [
             x[3],
             x[4],
             x[5],
-            -thrust * zx + p[1],
-            -thrust * zy + p[2],
-            -thrust * zz + params.gravity_m_s2 + p[3],
+            -thrust * zx + p[1] + drag[0],
+            -thrust * zy + p[2] + drag[1],
+            -thrust * zz + params.gravity_m_s2 + p[3] + drag[2],
             (u[0] - x[IDX_ROLL]) / params.tau_roll_s,
             (u[1] - x[IDX_PITCH]) / params.tau_pitch_s,
         ]
@@ -185,13 +243,26 @@ def feedforward(
     thrust_min_m_s2: float,
     thrust_max_m_s2: float,
     g_m_s2: float = GRAVITY_M_S2,
+    v_ned: FloatArray | None = None,
+    drag_frd_1_s: tuple[float, float, float] | None = None,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Roll, pitch (rad) and thrust (m/s^2) that give acceleration ``a_ned`` (n, 3).
 
     Solves ``-T z_b + g e_z + d = a`` for T and the thrust axis z_b at each yaw (n,),
     with the disturbance d_ned (3,) m/s^2; results clipped to the input limits. Returns
-    three arrays of shape (n,).
+    three arrays of shape (n,). With ``drag_frd_1_s`` (1/s, per FRD axis) and the
+    velocity ``v_ned`` (n, 3) m/s, d also holds the model's drag at that velocity; it
+    depends on the attitude solved for, so the solve is repeated from the level one.
     """
+    if drag_frd_1_s is not None and v_ned is not None:
+        level = np.zeros(len(a_ned))
+        roll, pitch = level, level
+        # drag equal on every axis does not depend on the attitude: one solve is exact
+        for _ in range(1 if len(set(drag_frd_1_s)) == 1 else _DRAG_FF_ITERATIONS):
+            drag = np.stack(drag_acc_ned(v_ned.T, roll, pitch, yaw_rad, drag_frd_1_s, np), 1)
+            roll, pitch, thrust = feedforward(a_ned - drag, yaw_rad, d_ned, tilt_max_rad,
+                                              thrust_min_m_s2, thrust_max_m_s2, g_m_s2)
+        return roll, pitch, thrust
     fx = d_ned[0] - a_ned[:, 0]
     fy = d_ned[1] - a_ned[:, 1]
     fz = (d_ned[2] + g_m_s2) - a_ned[:, 2]
@@ -268,4 +339,4 @@ class OcpSpec:
             "u_lo": [repr(float(v)) for v in self.u_lower],
             "u_hi": [repr(float(v)) for v in self.u_upper],
             "rk4_steps": self.rk4_steps,
-        }
+        } | ({"drag": [repr(k) for k in self.model.drag_frd_1_s]} if self.model.has_drag else {})

@@ -52,6 +52,15 @@ plain Python floats:
 The tests compare the step with a dense textbook EKF (explicit H, inv(S)); they agree to
 round-off (about 1e-13 relative).
 
+Linear drag (``ObserverConfig.drag_frd_1_s``, K per FRD axis, 1/s; off by default). When
+the vehicle's drag is configured, d_frd is the disturbance beyond it: the drag's specific
+force a_drag_frd = -K R^T v, taken at the estimate's velocity at the start of the step and
+held over it like the thrust, is a known input, added to d in the process model and in
+h_a (the accelerometer feels it). The NMPC predicts with the same drag, so what it holds
+constant over its horizon is what stays constant around a circle (a load), not the drag,
+which turns with the velocity. Its velocity dependence is left out of F (an input, like
+the thrust), which keeps Phi as above.
+
 API: ``DisturbanceObserver(config)``; ``.reset(p_ned, v_ned, d_frd=None)``;
 ``.step(dt_s, q_ned_frd, thrust_norm, z: Measurement) -> ObserverEstimate``;
 ``.rejection_counts``; pure helpers ``dynamics``, ``rk4_step``, ``jacobian``,
@@ -341,6 +350,8 @@ class DisturbanceObserver:
         self._x: list[float] = [0.0] * N_STATE
         self._rot: Rot = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
         self._t_m = self._g
+        kx, ky, kz = (float(k) for k in c.drag_frd_1_s)
+        self._drag: Vec3 | None = (kx, ky, kz) if (kx, ky, kz) != (0.0, 0.0, 0.0) else None
         self._missing: dict[tuple[bool, bool, bool], _Missing] = {}
         self._pos_check = (
             c.p_limit_m,
@@ -454,7 +465,9 @@ class DisturbanceObserver:
         acc = _block(z.a_frd, self._acc_check, rejected)
         if not thrust_ok:
             acc = None  # h_a needs the thrust
-        if dt is not None:
+        if self._drag is not None:
+            acc = self._predict_with_drag(dt, rot, acc)
+        elif dt is not None:
             self._predict(dt, rot)
         if not self._update(pos, vel, acc):
             self._symmetrise(self._p, self._p_t)  # the update did not symmetrise it
@@ -511,6 +524,26 @@ class DisturbanceObserver:
         self._phi_dot(self._p, self._tmp)
         self._tmp_dot(self._phi_t, self._tmp2)
         np.add(self._tmp2, self._q_step, out=self._p)
+
+    def _predict_with_drag(self, dt: float | None, rot: Rot, acc: Vec3 | None) -> Vec3 | None:
+        """The prediction with the drag's specific force a_drag_frd = -K R^T v (v of the
+        estimate now) as a known input on top of d; returns the accelerometer block less
+        that force, so that the update's h_a = (0, 0, -t_m) + d holds as without drag."""
+        assert self._drag is not None
+        kx, ky, kz = self._drag
+        x, r = self._x, rot
+        vx, vy, vz = x[3], x[4], x[5]
+        ax = -kx * (r[0] * vx + r[3] * vy + r[6] * vz)
+        ay = -ky * (r[1] * vx + r[4] * vy + r[7] * vz)
+        az = -kz * (r[2] * vx + r[5] * vy + r[8] * vz)
+        if dt is not None:
+            d = x[6], x[7], x[8]
+            self._x = [*x[:6], d[0] + ax, d[1] + ay, d[2] + az]
+            self._predict(dt, rot)
+            self._x[6:9] = d  # d does not change over a step (dd = 0)
+        if acc is None:
+            return None
+        return acc[0] - ax, acc[1] - ay, acc[2] - az
 
     def _set_step_length(self, dt: float) -> None:
         """Cache what depends on the step dt (s) only: Phi's dt entries, dt^2 / 2, Q."""

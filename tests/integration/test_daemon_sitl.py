@@ -62,3 +62,25 @@ def test_circle_257g_dompc_holds_altitude_where_nmpc_sags(
         assert dompc["rmse_m"][axis] < nmpc["rmse_m"][axis]
     # the load stays compensated down to touchdown (the observer's estimate held)
     assert dompc["landing"]["touchdown_speed_m_s"] <= 0.2
+
+
+@pytest.mark.integration
+def test_circle_257g_on_a_draggy_airframe_tracks_with_the_drag_configured(
+    fly: Callable[..., dict[str, Any]],
+) -> None:
+    """circle-257g on an airframe with PX4 SIH's linear drag (1.0 N/(m/s) per axis). With
+    the identified drag in the vehicle section, DOMPC's NMPC predicts it turning with the
+    velocity and the observer estimates only what is left (the load): the circle is
+    flown within 8 cm RMSE per axis. Without it the observer's lagging, constant-held
+    estimate of a disturbance that turns at 1.1 rad/s leaves the vehicle behind."""
+    drag = fly("circle-257g-drag", "dompc", "--set", "control.vehicle.drag_frd_n_s_m=[1, 1, 1]")
+    default = fly("circle-257g-drag", "dompc")
+    for s in (drag, default):
+        assert s["_exit"] == 0, s["_output"]
+        assert s["final_state"] == "DONE" and s["failsafes"] == []
+        assert s["tracking_steps"] > 2000
+    for axis in ("x", "y"):
+        assert drag["rmse_m"][axis] <= 0.08
+        assert default["rmse_m"][axis] > 2 * drag["rmse_m"][axis]  # the drag is there
+    assert drag["rmse_m"]["z"] < 0.05
+    assert drag["landing"]["touchdown_speed_m_s"] <= 0.2

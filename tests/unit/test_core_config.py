@@ -184,3 +184,20 @@ def test_with_hover_thrust_sets_it_everywhere():
     assert core.nmpc.hover_thrust_norm == 0.5
     with pytest.raises(ConfigError, match="hover_thrust_norm"):
         CoreConfig().with_hover_thrust(1.5)
+
+
+def test_the_vehicles_drag_reaches_the_nmpc_and_the_observer_over_its_mass():
+    assert VehicleConfig().drag_frd_n_s_m == (0.0, 0.0, 0.0)  # none: the paper's model
+    assert CoreConfig().nmpc.drag_frd_1_s == CoreConfig().observer.drag_frd_1_s == (0, 0, 0)
+    cfg = CoreConfig.from_dict({"vehicle": {"mass_kg": 1.25, "drag_frd_n_s_m": [1.0, 1.0, 0.5]}})
+    assert cfg.nmpc.drag_frd_1_s == (0.8, 0.8, 0.4)
+    assert cfg.observer.drag_frd_1_s == (0.8, 0.8, 0.4)
+    with pytest.raises(ConfigError, match=r"set it once, as vehicle\.drag_frd_n_s_m") as err:
+        CoreConfig.from_dict({"nmpc": {"drag_frd_1_s": [1.0, 1.0, 1.0]}}, "config.yaml")
+    assert err.value.where == "config.yaml.nmpc"
+    with pytest.raises(ConfigError, match=r"vehicle\.drag_frd_n_s_m.*>= 0"):
+        CoreConfig.from_dict({"vehicle": {"drag_frd_n_s_m": [1.0, -1.0, 1.0]}})
+    with pytest.raises(ConfigError, match="drag_frd_n_s_m"):
+        CoreConfig.from_dict({"vehicle": {"drag_frd_n_s_m": [1.0, 1.0]}})
+    with pytest.raises(ConfigError, match="differs"):
+        CoreConfig(vehicle=VehicleConfig(drag_frd_n_s_m=(1.0, 1.0, 1.0)))

@@ -13,6 +13,7 @@ import math
 import numpy as np
 import pytest
 
+from sav_offboard.config.control import NmpcConfig
 from sav_offboard.control.nmpc import Nmpc
 from sav_offboard.control.nmpc_casadi import CasadiIpopt
 from sav_offboard.control.nmpc_model import ModelParams, rk4_np
@@ -124,3 +125,35 @@ def test_shifted_warm_start_keeps_rti_near_the_optimum(controllers: dict[str, Nm
         u = np.array([cmd.roll_rad, cmd.pitch_rad, cmd.thrust_acc_m_s2])
         x = rk4_np(x, u, np.zeros(4), 0.01, model)
     assert max(gaps) < 2e-4, gaps
+
+
+def test_with_drag_both_backends_reach_the_ipopt_optimum_of_their_own_problem(
+    controllers: dict[str, Nmpc],
+) -> None:
+    """The drag term is compiled into the acados solver: another library than the
+    paper's model, and both backends converge to the IPOPT optimum of the drag OCP."""
+    config = NmpcConfig(drag_frd_1_s=(0.5, 0.6, 0.9))
+    drag = {"acados": Nmpc(config, "acados"), "casadi-osqp": Nmpc(config, "casadi")}
+    assert drag["acados"].backend.library_path != controllers["acados"].backend.library_path
+    state, horizon, d_ned = _problem()
+    for name, nmpc in drag.items():
+        assert nmpc.prepare(state, horizon, d_ned) == ""
+        for _ in range(30):
+            ok, detail = nmpc.backend.step(0.0)
+            assert ok, f"{name}: {detail}"
+    ref = drag["acados"].backend
+    ipopt = CasadiIpopt(drag["acados"].spec)
+    ipopt.x0[:], ipopt.y_ref[:], ipopt.params[:] = ref.x0, ref.y_ref, ref.params
+    ipopt.u_init[:] = ref.u_init
+    converged, status = ipopt.solve()
+    assert converged, status
+    for name, nmpc in drag.items():
+        np.testing.assert_allclose(nmpc.backend.u_traj, ipopt.u_traj, atol=CONVERGED_TOL,
+                                   err_msg=name)
+    # and the drag changes the answer: the paper's model would fly another first input
+    plain = controllers["acados"]
+    plain.reset()
+    assert plain.prepare(state, horizon, d_ned) == ""
+    for _ in range(30):
+        assert plain.backend.step(0.0)[0]
+    assert np.abs(plain.backend.u0 - ref.u0).max() > 0.01

@@ -52,12 +52,14 @@ def simulate(
     duration_s: float,
     d_frd_of_t: Callable[[float], np.ndarray],
     drop: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    drag_frd_1_s: tuple[float, float, float] = (0.0, 0.0, 0.0),
 ) -> Flight:
     """A point mass held near the origin by a crude PD (that ignores d), yawing slowly.
 
     The truth obeys the observer's own physics: world acceleration
     R (0, 0, -t_m) + R d_frd + g, IMU = (0, 0, -t_m) + d_frd. ``drop`` gives the chance
-    that mocap, velocity and IMU samples are missing at a step.
+    that mocap, velocity and IMU samples are missing at a step. ``drag_frd_1_s`` adds
+    linear drag -K R^T v (1/s per FRD axis) to the specific force, beside d_frd.
     """
     n = round(duration_s / DT)
     p = np.array([0.0, 0.0, -1.0])
@@ -78,7 +80,7 @@ def simulate(
         r = quat_to_rotmat(q)
         thrust_norm = float(np.clip(np.linalg.norm(thrust_vec) / G * HOVER, 0.0, 1.0))
         t_m = thrust_norm / HOVER * G
-        f_frd = np.array([0.0, 0.0, -t_m]) + d
+        f_frd = np.array([0.0, 0.0, -t_m]) + d - np.asarray(drag_frd_1_s) * (r.T @ v)
         a = r @ f_frd + np.array([0.0, 0.0, G])
         p = p + v * DT + 0.5 * a * DT * DT
         v = v + a * DT
@@ -530,3 +532,26 @@ def test_public_solve_fallback_gives_the_same_filter(monkeypatch):
     for (x_f, p_f), (x_p, p_p) in zip(fast, public, strict=True):
         assert x_f == pytest.approx(x_p, rel=1e-12, abs=1e-14)
         assert p_f == pytest.approx(p_p, rel=1e-10, abs=1e-18)
+
+
+def test_with_the_drag_configured_d_is_the_disturbance_beyond_it():
+    drag = (2.0, 1.5, 1.0)
+
+    def d_of_t(t: float) -> np.ndarray:
+        return D_CONST if t < 5.0 else D_CONST + np.array([0.0, 0.0, 0.5])
+
+    flight = simulate(np.random.default_rng(6), 10.0, d_of_t, drag_frd_1_s=drag)
+    late = (flight.t_s >= 2.0) & ((flight.t_s < 5.0) | (flight.t_s >= 7.0))
+    with_drag = d_err(flight, run(flight, DisturbanceObserver(ObserverConfig(drag_frd_1_s=drag))))
+    assert np.abs(with_drag[late]).max() < 0.1
+    assert np.abs(with_drag[flight.t_s >= 7.0].mean(axis=0)).max() < 0.02
+    # without it, the drag is part of the disturbance it reads
+    without = d_err(flight, run(flight))
+    assert np.abs(without[late]).max() > 0.2
+
+
+def test_drag_zero_is_the_observer_without_drag():
+    flight = simulate(np.random.default_rng(4), 3.0, lambda t: D_CONST)
+    a = run(flight)
+    b = run(flight, DisturbanceObserver(ObserverConfig(drag_frd_1_s=(0.0, 0.0, 0.0))))
+    assert all(np.array_equal(x.d_frd, y.d_frd) for x, y in zip(a, b, strict=True))
