@@ -44,8 +44,10 @@ NY_E = NX
 IDX_ROLL, IDX_PITCH = 6, 7
 IDX_THRUST = 2
 _DRAG_FF_ITERATIONS = 6
-"""Solves of the feed-forward with drag unequal per axis: from level, the attitude's effect
-on the body-frame drag converges to about 1e-5 m/s^2 at 2.5 m/s and 40 degrees."""
+"""Most solves of the feed-forward with drag unequal per axis: from level, the attitude's
+effect on the body-frame drag converges to about 1e-5 m/s^2 at 2.5 m/s and 40 degrees."""
+_DRAG_FF_CONVERGED_RAD = 1e-6
+"""The attitude changed less than this between two solves: converged."""
 
 
 @dataclass(frozen=True)
@@ -260,8 +262,13 @@ def feedforward(
         # drag equal on every axis does not depend on the attitude: one solve is exact
         for _ in range(1 if len(set(drag_frd_1_s)) == 1 else _DRAG_FF_ITERATIONS):
             drag = np.stack(drag_acc_ned(v_ned.T, roll, pitch, yaw_rad, drag_frd_1_s, np), 1)
+            last_roll, last_pitch = roll, pitch
             roll, pitch, thrust = feedforward(a_ned - drag, yaw_rad, d_ned, tilt_max_rad,
                                               thrust_min_m_s2, thrust_max_m_s2, g_m_s2)
+            change = max(float(np.abs(roll - last_roll).max()),
+                         float(np.abs(pitch - last_pitch).max()))
+            if change < _DRAG_FF_CONVERGED_RAD:
+                break
         return roll, pitch, thrust
     fx = d_ned[0] - a_ned[:, 0]
     fy = d_ned[1] - a_ned[:, 1]
