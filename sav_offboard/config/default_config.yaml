@@ -26,6 +26,8 @@ mocap:
   frozen_count: 25              # identical poses in a row: frozen, rejected (0: never)
   stamp_jump_s: 0.5             # stamps running ahead of our clock by more: rejected
   reject_lost_s: 0.3            # rejected this long, none taken: mocap lost
+  innovation_gate_m: 0.02       # further from the IMU's prediction: rejected (0: no gate)
+  innovation_walk_m_s1_5: 0.06  # the gate widens by this * t^1.5 while none is taken
 
 gripper:
   port: /tmp/sav-gripper        # the SITL's pty symlink

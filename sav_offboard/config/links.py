@@ -195,6 +195,12 @@ class MocapConfig(Section):
     reject_lost_s: float = 0.3
     """Rejections for this long with none accepted: the mocap counts as lost (the
     mocap-lost failsafe: hold, then land), s."""
+    innovation_gate_m: float = 0.02
+    """A pose further than this from where the FCU's IMU says the vehicle is (the IMU's
+    prediction, corrected by the poses taken) is rejected, m (0: no such gate)."""
+    innovation_walk_m_s1_5: float = 0.06
+    """While no pose is taken the innovation gate widens by this times t^1.5 after t s
+    (the IMU's prediction running on its own: its noise integrated twice), m/s^1.5."""
     signing: SigningConfig = field(default_factory=SigningConfig)
     """MAVLink 2 signing, when the bridge signs: unsigned poses are then dropped and
     counted."""
@@ -202,7 +208,7 @@ class MocapConfig(Section):
     def check(self, c: Checks) -> None:
         _check_url(c, "url", self.url)
         c.positive("stale_s", "max_speed_m_s", "stamp_jump_s", "reject_lost_s")
-        c.non_negative("jump_margin_m")
+        c.non_negative("jump_margin_m", "innovation_gate_m", "innovation_walk_m_s1_5")
         c.that(self.frozen_count >= 0, "frozen_count", "must be >= 0")
         for address in self.allow_senders:
             c.that(_is_ip_address(address), "allow_senders",

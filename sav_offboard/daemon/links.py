@@ -16,10 +16,11 @@ from sav_offboard.config.daemon import DaemonConfig
 from sav_offboard.config.links import MocapConfig, SigningConfig
 from sav_offboard.errors import ConfigError
 from sav_offboard.frames import quat_to_euler
-from sav_offboard.links.fcu import FcuLink
+from sav_offboard.links.fcu import FcuLink, Sample
 from sav_offboard.links.gripper import GripperCommander, GripperLink
 from sav_offboard.links.mocap import MocapInput, MocapPose
 from sav_offboard.links.mocap_gate import GateLimits, MocapGate
+from sav_offboard.links.mocap_inertial import InertialLimits, accel_ned_m_s2
 from sav_offboard.links.signing import SAVE_PERIOD_S, Signing, SigningKeyError
 from sav_offboard.logs.flightlog import FlightInfo, FlightLog
 
@@ -32,6 +33,8 @@ def _gate_limits(mocap: MocapConfig) -> GateLimits:
         max_speed_m_s=mocap.max_speed_m_s, jump_margin_m=mocap.jump_margin_m,
         frozen_count=mocap.frozen_count, stamp_jump_s=mocap.stamp_jump_s,
         reject_lost_s=mocap.reject_lost_s,
+        inertial=InertialLimits(gate_m=mocap.innovation_gate_m,
+                                walk_m_s1_5=mocap.innovation_walk_m_s1_5),
     )  # fmt: skip
 
 
@@ -93,6 +96,7 @@ class FlightLinks:
             allow_ids=frozenset(cfg.mocap.allow_ids),
             signing=signing_of(cfg.mocap.signing, "mocap.signing"),
         )
+        self.fcu.on_imu = self._on_imu
         self.gripper = GripperLink(
             cfg.gripper.port,
             cfg.gripper.baud,
@@ -101,6 +105,16 @@ class FlightLinks:
             read_on_arrival=read_on_arrival,
         )
         self.gripper_commander = GripperCommander(self.gripper)
+
+    def _on_imu(self, imu: Sample) -> None:
+        """Each HIGHRES_IMU to the mocap gate's prediction, with the FCU's attitude when
+        that is as fresh as the gate's ``imu_stale_s``."""
+        att = self.fcu.telemetry.attitude_q
+        gate = self.mocap.gate
+        if gate is None or att is None or \
+                imu.t_local_s - att.t_local_s > gate.limits.inertial.imu_stale_s:
+            return
+        gate.observe_imu(imu.t_local_s, accel_ned_m_s2(imu.value, att.value))
 
     def _forward_pose(self, pose: MocapPose) -> None:
         forward_pose(self.fcu, pose)

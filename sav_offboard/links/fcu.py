@@ -116,6 +116,8 @@ class FcuLink:
         self._sleep = sleep
         self.telemetry = VehicleTelemetry()
         self.flavour: Flavour | None = None
+        self.on_imu: Callable[[Sample], None] | None = None
+        """Called with each HIGHRES_IMU sample taken (the mocap gate's prediction)."""
         self.last_message_t_s = -math.inf
         self.clock = ClockOffset()
         """Local clock minus FCU clock, drift followed (``clock.offset_s``)."""
@@ -222,6 +224,8 @@ class FcuLink:
             t_fcu_s = msg.time_usec * 1e-6
             if self._sane(TelemetryKind.IMU, a, t_fcu_s, now):
                 tel.imu_a_frd = self._stamped(a, now, t_fcu_s)
+                if self.on_imu is not None:
+                    self.on_imu(tel.imu_a_frd)
         elif mtype == "EXTENDED_SYS_STATE":
             tel.landed_state = Sample(int(msg.landed_state), now, math.nan)
         elif mtype == "SYS_STATUS":

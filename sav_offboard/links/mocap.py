@@ -94,6 +94,7 @@ class MocapInput:
         if self.gate is not None:
             for verdict in REJECTIONS:
                 out[f"rejected_{verdict.name.lower()}"] = self.gate.counts[verdict]
+            out["innovation_max_mm"] = round(self.gate.max_innovation_m * 1e3)
         return out
 
     def _allowed(self, msg: Any) -> bool:

@@ -1,12 +1,22 @@
 """A spoofer on the mocap network: while the daemon flies a hover in the lock-step SITL, a
 second sender throws ATT_POS_MOCAP 2 m off at 200 Hz at the daemon's mocap port. With the
 allow-lists set, every spoofed pose is dropped and counted as foreign; without them the
-gate rejects each as a jump and the vehicle stays within 10 cm of its hover reference."""
+gate rejects each as a jump and the vehicle stays within 10 cm of its hover reference.
+
+And the bridge itself spoofed or stuck, as the fault campaign makes it (the simulator's
+mocap source: a 0.5 m jump and a 0.2 m/s drift for 3 s in the hover, a frozen pose in the
+take-off): the gate rejects them by their innovation against the FCU's IMU, none is
+forwarded to the FCU, and by the simulator's truth the vehicle moves at most 10 cm
+horizontally in the spoof's 3 s; the frozen take-off ends on the floor, never climbing
+away."""
 
 from __future__ import annotations
 
+import json
 import math
+import os
 import socket
+import subprocess
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -17,9 +27,18 @@ from typing import Any
 import numpy as np
 import pytest
 
+from sav_offboard.experiments.faults import MISSION, scenario_yaml
 from sav_offboard.links.mavlink import mavlink
 from sav_offboard.logs.flightlog import read_controller_log
-from tests.integration.conftest import Bench, NotifyListener, flight_dir, status_is
+from tests.integration.conftest import (
+    FLIGHT_TIMEOUT_S,
+    Bench,
+    NotifyListener,
+    cli,
+    flight_dir,
+    read_summary,
+    status_is,
+)
 
 pytestmark = pytest.mark.integration
 
@@ -115,3 +134,52 @@ def test_without_the_allow_lists_the_gate_keeps_the_vehicle_within_10_cm(
     # each one a jump (with noise: never frozen), none taken
     assert mocap["rejected"] == mocap["rejected_jump"] == sent, (mocap, sent)
     assert _hover_error_m(b.logs) < 0.10
+
+
+def _fly_fault(tmp_path: Path, fault: str, start_s: float) -> tuple[dict[str, Any],
+                                                                     np.ndarray]:  # fmt: skip
+    """Fly the fault campaign's hover with ``fault`` from ``start_s`` (sim time, s), seeded;
+    the daemon's summary and the simulator's true track (rows [t_s, n, e, d], m NED)."""
+    scenario = tmp_path / "scenario.yaml"
+    scenario.write_text(scenario_yaml(fault, start_s))
+    summary, result = tmp_path / "summary.json", tmp_path / "sitl-result.json"
+    env = {**os.environ, "SAV_SITL_RESULT_JSON": str(result), "TMPDIR": str(tmp_path)}
+    cmd = cli("--sitl", "--fast", "--scenario", str(scenario), "--mission", MISSION,
+              "--seed", "3", "--summary-json", str(summary), "--log-dir", str(tmp_path / "logs"))
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=FLIGHT_TIMEOUT_S,
+                          check=False, env=env)  # fmt: skip
+    s = read_summary(summary, proc.stdout + proc.stderr, proc.returncode)
+    assert result.exists(), s["_output"]
+    track = np.asarray(json.loads(result.read_text())["vehicle"]["track"], dtype=float)
+    return s, track
+
+
+def _motion_m(track: np.ndarray, a_s: float, b_s: float) -> float:
+    """The truth's largest horizontal distance in [a_s, b_s] from where it was at a_s, m."""
+    inside = (track[:, 0] >= a_s) & (track[:, 0] <= b_s)
+    ne = track[inside, 1:3]
+    return float(np.max(np.hypot(*(ne - ne[0]).T)))
+
+
+@pytest.mark.parametrize("fault", ["mocap-jump-0.5m", "mocap-drift-0.2m/s"])
+def test_a_spoofed_bridge_moves_the_hovering_vehicle_at_most_10_cm(tmp_path: Path,
+                                                                   fault: str) -> None:
+    start_s = 12.0  # the campaign's hover: 9.3-17.3 s
+    s, track = _fly_fault(tmp_path, fault, start_s)
+    assert s["_exit"] == 0, s["_output"]
+    mocap = s["link"]["mocap"]
+    assert mocap["rejected_innovation"] > 100, mocap  # most of the 3 s at 120 Hz
+    assert _motion_m(track, start_s, start_s + 3.0) <= 0.10
+    assert s["final_state"] == "DONE"
+    assert track[-1, 3] - track[0, 3] > -0.05  # on the floor at the end
+
+
+def test_a_frozen_bridge_in_the_take_off_ends_on_the_floor(tmp_path: Path) -> None:
+    start_s = 7.0  # the campaign's take-off: 6.0-9.3 s
+    s, track = _fly_fault(tmp_path, "mocap-frozen", start_s)
+    assert s["_exit"] == 0, s["_output"]
+    assert s["link"]["mocap"]["rejected"] > 100
+    assert "MOCAP_LOST" in s["failsafes"]
+    height_m = track[0, 3] - track[:, 3]
+    assert float(np.max(height_m)) < 1.3  # the take-off's 1 m, not climbing away
+    assert height_m[-1] < 0.05 and s["final_state"] == "DONE"
