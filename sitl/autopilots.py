@@ -53,7 +53,8 @@ def build_personality(autopilot: str, scenario: Scenario, tcp_link: bool,
     if autopilot == "px4":
         links = (*_PX4_LINKS, _PX4_TCP_LINK) if tcp_link else _PX4_LINKS
         return build_px4(sc.fcu, sc.rng("fcu"), noise, p0,  # type: ignore[arg-type]
-                         sc.start_yaw_rad, links, first_heartbeat_s)
+                         sc.start_yaw_rad, links, first_heartbeat_s,
+                         estimate_errors=sc.noise.fcu_estimate_errors)
     if autopilot == "ardupilot":
         serials = (*_ARDUPILOT_SERIALS, _ARDUPILOT_TCP_SERIAL) if tcp_link \
             else _ARDUPILOT_SERIALS

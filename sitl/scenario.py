@@ -67,10 +67,14 @@ class ImuNoiseParams:
 
 @dataclass(frozen=True)
 class NoiseParams:
-    """Sensor errors: the IMU (used by the flight controller's side) and the mocap."""
+    """Sensor errors: the IMU (used by the flight controller's side) and the mocap.
+    fcu_estimate_errors: the flight controller's estimate has the errors a real one
+    showed (PX4: ``sitl.px4.ekf2.px4_estimator_config``); off, only the small wander of
+    the shared model."""
 
     imu: ImuNoiseParams = field(default_factory=ImuNoiseParams)
     mocap: MocapParams = field(default_factory=MocapParams)
+    fcu_estimate_errors: bool = True
 
     @classmethod
     def off(cls) -> NoiseParams:
@@ -78,6 +82,7 @@ class NoiseParams:
         return cls(
             ImuNoiseParams(0.0, 0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)),
             MocapParams(pos_noise_std_m=0.0, att_noise_std_rad=0.0, latency_s=0.0),
+            fcu_estimate_errors=False,
         )
 
 
@@ -542,7 +547,8 @@ def _noise(s: _Section) -> NoiseParams:
         freezes=m.get("freezes", _dropouts, ()),  # optional: scenarios before them
         spoofs=m.get("spoofs", _spoofs, ()),
     )
-    return s.build(NoiseParams, imu=imu, mocap=mocap)
+    return s.build(NoiseParams, imu=imu, mocap=mocap,
+                   fcu_estimate_errors=s.get("fcu_estimate_errors", _bool, True))
 
 
 def _dropouts(v: Any) -> tuple[tuple[float, float], ...]:

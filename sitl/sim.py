@@ -510,7 +510,7 @@ class Simulator:
             self._motor = fcu.control_step(
                 self._k * PHYSICS_DT_S, CONTROL_EVERY_TICKS * PHYSICS_DT_S,
                 p_ned, v_ned, q_ned_frd, w_frd,
-                plant.specific_force_frd_floats,
+                plant.specific_force_frd_floats, plant.on_ground,
             )
             self._log_changes()
         plant.step(self._motor, PHYSICS_DT_S)

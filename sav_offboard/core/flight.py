@@ -33,8 +33,9 @@ from sav_offboard.control.types import (
     ReferenceSample,
     VehicleState,
 )
+from sav_offboard.core.fcu_tilt import FcuTiltError
 from sav_offboard.core.restart import FOUND_ARMED, GuardStep, StartGuard
-from sav_offboard.core.snapshot import TelemetrySnapshot
+from sav_offboard.core.snapshot import AttitudeSource, TelemetrySnapshot
 from sav_offboard.core.stats import FlightStats
 from sav_offboard.frames import GRAVITY_M_S2, FloatArray, quat_to_euler
 from sav_offboard.logs.flightlog import ControllerRecord
@@ -146,6 +147,9 @@ class FlightCore:
         self._trouble_ticks = 0
         self._tracked_thrust_norm = math.nan  # the last tracked command's, for the ramp
         self._request_sent_s: dict[FcuRequest, float] = {}
+        self._unlogged_failsafes: list[str] = []  # raised at steps that wrote no row
+        self.fcu_tilt = FcuTiltError()
+        """The FCU's tilt estimate against mocap's, added to the setpoints sent."""
         self.start_guard = StartGuard()
         """A vehicle found armed at start (``core.restart``): then the mission is not run."""
         self.retune(hover_thrust_norm)
@@ -225,9 +229,18 @@ class FlightCore:
             self._last_d_ned = None
         cmd, ref_sample = self._command(out, state, d_ned, snap.idle_thrust_norm)
         self._last_command = cmd if cmd is not None else self._last_command
+        sent, tilt_frd = cmd, (0.0, 0.0)
+        if snap.q_source is AttitudeSource.MOCAP:
+            # Flying on mocap's attitude: the FCU holds its own estimate at the setpoint,
+            # so the setpoint carries that estimate's error (core/fcu_tilt.py).
+            self.fcu_tilt.update(self.period_s, snap.q_ned_frd, snap.q_fcu_ned_frd)
+            if cmd is not None:
+                sent = self.fcu_tilt.correct(cmd)
+                tilt_frd = (float(self.fcu_tilt.error_frd[0]), float(self.fcu_tilt.error_frd[1]))
         if out.failsafe is not None:
             log.warning("failsafe: %s", out.failsafe.value)
             self.stats.add_failsafe(out.failsafe.name)
+            self._unlogged_failsafes.append(out.failsafe.name)
         if self.mission.grasp_confirmed:
             self.grasped = True
         tracked = out.command_mode is CommandMode.TRACK
@@ -247,11 +260,15 @@ class FlightCore:
                 t_s=now_s, state=state, reference=ref_sample,
                 d_ned=d_ned, command=cmd, observer_on=bool(apply_d),
                 mission_state=out.state.name,
-                failsafe=out.active_failsafe.name if out.active_failsafe else "",
+                failsafe=";".join(self._unlogged_failsafes),
+                att_source=snap.q_source.value, fcu_tilt_frd=tilt_frd,
                 gripper_pwm_us=float(out.gripper_pwm_us),
                 gripper_p_kpa=snap.gripper_pressure_kpa,
                 observer_time_s=(t1_ns - t0_ns) * 1e-9, mission_time_s=(t2_ns - t1_ns) * 1e-9,
             )  # fmt: skip
+            # The column says when a failsafe was raised, once; the active one is in
+            # mission_state's consequences and in the status line.
+            self._unlogged_failsafes = []
         if cmd is not None:
             self._log_command_status(cmd.status, cmd.detail)
         error_m = (
@@ -265,7 +282,7 @@ class FlightCore:
             last.solve_time_s if last is not None else math.nan,
         )  # fmt: skip
         return TickOutput(
-            cmd, self._requests(now_s, out), out.gripper_pwm_us, record, status, out.done
+            sent, self._requests(now_s, out), out.gripper_pwm_us, record, status, out.done
         )
 
     def _found_armed(self, now_s: float, snap: TelemetrySnapshot, guard: GuardStep) -> TickOutput:

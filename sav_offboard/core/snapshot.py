@@ -9,9 +9,18 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from enum import Enum
 
 from sav_offboard.control.observer import Measurement
 from sav_offboard.frames import FloatArray
+
+
+class AttitudeSource(Enum):
+    """Whose attitude a snapshot's ``q_ned_frd`` is; the value is the flight log's name."""
+
+    MOCAP = "mocap"
+    FCU = "fcu"
+    NONE = ""
 
 
 @dataclass(frozen=True)
@@ -19,9 +28,12 @@ class TelemetrySnapshot:
     """The vehicle and its links as one tick sees them.
 
     p_ned (3,) m: the position in use (mocap's while fresh, else the FCU's estimate);
-    v_ned (3,) m/s: the FCU's estimate; q_ned_frd (4,), w first: the FCU's attitude, else
-    mocap's. Each None when there is no fresh one. measurement: the samples new since the
-    previous tick, for the observer (mocap position, FCU velocity, IMU a_frd).
+    v_ned (3,) m/s: the FCU's estimate; q_ned_frd (4,), w first: mocap's attitude while
+    fresh (the FCU's tilt estimate can be degrees off), else the FCU's; q_source says
+    which. Each None when there is no fresh one. q_fcu_ned_frd (4,): the FCU's own
+    attitude estimate (None: not fresh), to measure its tilt error against mocap's.
+    measurement: the samples new since the previous tick, for the observer (mocap
+    position, FCU velocity, IMU a_frd).
     fcu_connected: heartbeats come, the link is not silent, and bring-up is done.
     armed, in_offboard, fcu_prearm_ok, landed (None: not reported): the FCU's word.
     spooling: armed, but the motors have not spun up yet. estimator_ok: the FCU's attitude
@@ -56,3 +68,5 @@ class TelemetrySnapshot:
     fcu_land_mode_on_ground: bool = False
     late_s: float = 0.0
     missed_ticks: int = 0
+    q_source: AttitudeSource = AttitudeSource.NONE
+    q_fcu_ned_frd: FloatArray | None = None

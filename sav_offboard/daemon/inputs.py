@@ -7,16 +7,26 @@ clock, by when a sample was taken (its FCU stamp mapped to our clock) where it h
 
 from __future__ import annotations
 
+import logging
 import math
 
 from sav_offboard.config.daemon import DaemonConfig
 from sav_offboard.control.observer import Measurement
-from sav_offboard.core.snapshot import TelemetrySnapshot
+from sav_offboard.core.snapshot import AttitudeSource, TelemetrySnapshot
 from sav_offboard.frames import FloatArray
 from sav_offboard.links.fcu import FcuLink, Sample
 from sav_offboard.links.gripper import GripperCommander, GripperLink
 from sav_offboard.links.mavlink import mavlink
 from sav_offboard.links.mocap import MocapInput, MocapPose
+
+log = logging.getLogger(__name__)
+
+_SOURCE_TEXT = {
+    AttitudeSource.MOCAP: "from mocap",
+    AttitudeSource.FCU: "from the FCU's estimate (mocap stale)",
+    AttitudeSource.NONE: "none fresh",
+}
+"""What the log says when the attitude in use changes hands."""
 
 FRESH_S = 0.5
 """A telemetry sample older than this is not used, s."""
@@ -44,6 +54,7 @@ class SnapshotReader:
         self._commander = commander
         self._last_stamps: dict[str, float] = {}
         self._armed_since_s = math.inf
+        self._q_source = AttitudeSource.NONE
 
     def read(
         self,
@@ -76,7 +87,7 @@ class SnapshotReader:
         elif lpos is not None:
             p_ned = lpos.value[:3]
         v_ned = lpos.value[3:] if lpos is not None else None
-        q = att.value if att is not None else (pose.q_ned_frd if pose is not None else None)
+        q, q_source = self._attitude(att, pose, mocap_age_s)
         imu = tel.imu_a_frd
         z = Measurement(
             p_ned=pose.p_ned if self._new("mocap", pose) and pose is not None else None,
@@ -120,7 +131,32 @@ class SnapshotReader:
             fcu_land_mode_on_ground=flavour is not None and flavour.land_mode_on_ground,
             late_s=late_s,
             missed_ticks=missed_ticks,
+            q_source=q_source,
+            q_fcu_ned_frd=att.value if att is not None else None,
         )
+
+    def _attitude(
+        self, att: Sample | None, pose: MocapPose | None, mocap_age_s: float
+    ) -> tuple[FloatArray | None, AttitudeSource]:
+        """The attitude in use, q_ned_frd (4,) w first, and whose it is: mocap's while it
+        is fresh, else the FCU's (fresh), else mocap's last one (the old fallback: better
+        than none while the FCU's is missing too), else none. An EKF's tilt can be
+        degrees off the truth (PX4's EKF2 on SIH: about 2 degrees of roll with vision
+        fused), mocap's is the truth to a fraction of a degree; both quaternions rotate FRD
+        into NED. Mocap's is one bridge latency old (about 10 ms), no older than the FCU's
+        ATTITUDE_QUATERNION at its 50 Hz."""
+        if pose is not None and mocap_age_s <= self._config.mocap.stale_s:
+            q, source = pose.q_ned_frd, AttitudeSource.MOCAP
+        elif att is not None:
+            q, source = att.value, AttitudeSource.FCU
+        elif pose is not None:
+            q, source = pose.q_ned_frd, AttitudeSource.MOCAP
+        else:
+            q, source = None, AttitudeSource.NONE
+        if source is not self._q_source:
+            log.info("attitude: %s", _SOURCE_TEXT[source])
+            self._q_source = source
+        return q, source
 
     def _fresh(self, sample: Sample | None, now_s: float) -> bool:
         """Is the sample recent? Judged by when it was taken (its FCU stamp on our clock),

@@ -55,8 +55,10 @@ CONTROLLER_COLUMNS: tuple[str, ...] = (
     "mission_state", "status", "failsafe",
     "inputs_time_s", "observer_time_s", "mission_time_s", "send_time_s", "log_time_s",
     "tick_time_s",
+    "att_source", "fcu_tilt_x_rad", "fcu_tilt_y_rad",
 )  # fmt: skip
-"""The controller log's columns, in file order; units are in the names."""
+"""The controller log's columns, in file order; units are in the names. Columns added
+later go at the end, so that readers of older logs keep their places."""
 
 PHASE_COLUMNS: tuple[str, ...] = (
     "inputs_time_s", "observer_time_s", "mission_time_s", "solve_time_s", "send_time_s",
@@ -68,15 +70,24 @@ MEASURED_COLUMNS = frozenset((*PHASE_COLUMNS, "tick_time_s"))
 """Columns of compute time measured on the wall clock: the only values in which two runs
 of the same seeded lock-step flight may differ."""
 
-_TRAILING_COLUMNS = CONTROLLER_COLUMNS[CONTROLLER_COLUMNS.index("failsafe") + 1 :]
-"""Appended after the name columns (so that readers of older logs keep their places)."""
+_TIME_COLUMNS = CONTROLLER_COLUMNS[
+    CONTROLLER_COLUMNS.index("failsafe") + 1 : CONTROLLER_COLUMNS.index("tick_time_s") + 1
+]
+"""The phase times, appended after the name columns; NaN when a log predates them."""
 
-TEXT_COLUMNS = frozenset({"mission_state", "status", "failsafe"})
+LATER_TEXT_COLUMNS = ("att_source",)
+"""Name columns appended after the phase times; empty when a log predates them."""
+
+_LATER_NUMBER_COLUMNS = ("fcu_tilt_x_rad", "fcu_tilt_y_rad")
+"""Number columns appended after them; NaN when a log predates them."""
+
+TEXT_COLUMNS = frozenset({"mission_state", "status", "failsafe", *LATER_TEXT_COLUMNS})
 """Columns holding names (enum members), not numbers."""
 
-_N_LEADING = len(CONTROLLER_COLUMNS) - len(TEXT_COLUMNS) - len(_TRAILING_COLUMNS)
+_N_LEADING = CONTROLLER_COLUMNS.index("mission_state")
 _ROW_FORMAT = ",".join(
-    ["%.6f"] * _N_LEADING + ["%s"] * len(TEXT_COLUMNS) + ["%.9f"] * len(_TRAILING_COLUMNS)
+    ["%.6f"] * _N_LEADING + ["%s"] * 3 + ["%.9f"] * len(_TIME_COLUMNS)
+    + ["%s"] * len(LATER_TEXT_COLUMNS) + ["%.6f"] * len(_LATER_NUMBER_COLUMNS)
 ) + "\n"
 _NAN = float("nan")
 _TLOG_STAMP = struct.Struct(">Q")
@@ -107,10 +118,13 @@ class ControllerRecord:
     t_s: control time, s. state: the estimate the controller used (NED/FRD).
     reference: the reference sample at t_s. d_ned: the disturbance fed to the
     controller (3,), m/s^2, NED (zeros when the observer is off). command: the command
-    sent. mission_state, failsafe: names (empty string for no failsafe).
-    gripper_pwm_us: pulse width wanted, us. gripper_p_kpa: last gripper pressure, kPa
-    (NaN when unknown). observer_time_s, mission_time_s: the observer's and the
-    mission's step, measured, s (NaN: not measured).
+    sent. mission_state: a name. failsafe: the names of the failsafes raised at this
+    step, ``;``-separated (empty: none; one raised at a step that wrote no row goes into
+    the next row). gripper_pwm_us: pulse width wanted, us. gripper_p_kpa: last gripper
+    pressure, kPa (NaN when unknown). observer_time_s, mission_time_s: the observer's and
+    the mission's step, measured, s (NaN: not measured). att_source: whose attitude
+    ``state`` holds, "mocap" or "fcu". fcu_tilt_frd (2,) rad: the FCU's tilt error
+    added to the command sent (``core.fcu_tilt``; zeros when none was).
     """
 
     t_s: float
@@ -125,6 +139,8 @@ class ControllerRecord:
     gripper_p_kpa: float = float("nan")
     observer_time_s: float = _NAN
     mission_time_s: float = _NAN
+    att_source: str = ""
+    fcu_tilt_frd: tuple[float, float] = (0.0, 0.0)
 
     def csv_line(self, times: DriverTimes = NO_DRIVER_TIMES) -> str:
         """The record as one CSV line (with its newline), in CONTROLLER_COLUMNS order;
@@ -145,6 +161,7 @@ class ControllerRecord:
             _text(self.mission_state), _text(c.status.name), _text(self.failsafe),
             times.inputs_s, self.observer_time_s, self.mission_time_s, times.send_s,
             times.log_s, times.tick_s,
+            _text(self.att_source), *self.fcu_tilt_frd,
         )  # fmt: skip
         return _ROW_FORMAT % values
 
@@ -320,9 +337,11 @@ def read_controller_log(path: Path | str) -> dict[str, npt.NDArray[Any]]:
     """Read a controller CSV into columns: name -> array (n,).
 
     Numeric columns become float64 arrays; the name columns (mission_state, status,
-    failsafe) become arrays of str. A flight directory may be given instead of the file.
+    failsafe, att_source) become arrays of str. A flight directory may be given instead
+    of the file.
     A log written before the phase times were (no ``tick_time_s`` and the like) gets
-    those columns as NaN.
+    those columns as NaN; one written before ``att_source`` gets it as empty strings
+    and the ``fcu_tilt_*`` columns as NaN.
     """
     p = Path(path)
     if p.is_dir():
@@ -338,7 +357,10 @@ def read_controller_log(path: Path | str) -> dict[str, npt.NDArray[Any]]:
             columns[name] = np.array(values, dtype=str)
         else:
             columns[name] = np.array([float(v) for v in values], dtype=np.float64)
-    for name in _TRAILING_COLUMNS:
+    for name in (*_TIME_COLUMNS, *_LATER_NUMBER_COLUMNS):
         if name not in columns:
             columns[name] = np.full(len(rows), np.nan)
+    for name in LATER_TEXT_COLUMNS:
+        if name not in columns:
+            columns[name] = np.full(len(rows), "", dtype=str)
     return columns

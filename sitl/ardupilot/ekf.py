@@ -81,9 +81,11 @@ class ApEkf:
         return True
 
     def update(self, t_s: float, dt_s: float, p: Vec3, v: Vec3, q: tuple[float, ...],
-               imu: ImuSample, gyro_bias_frd: Vec3) -> None:
-        """Advance to ``t_s`` (s since boot) with the truth and the raw IMU sample."""
-        self.est.update(t_s, dt_s, p, v, q, imu, gyro_bias_frd)  # type: ignore[arg-type]
+               imu: ImuSample, gyro_bias_frd: Vec3, on_ground: bool = False) -> None:
+        """Advance to ``t_s`` (s since boot) with the truth and the raw IMU sample
+        (``on_ground``: the vehicle rests on the floor or a surface)."""
+        self.est.update(t_s, dt_s, p, v, q, imu, gyro_bias_frd,  # type: ignore[arg-type]
+                        on_ground)
         self.using_extnav = any(self.est.ev_fusing)
 
     @property

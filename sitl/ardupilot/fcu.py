@@ -61,6 +61,8 @@ ARMING_DELAY_S = 2.0
 """After arming the motors stay stopped this long (ArduCopter's ARMING_DELAY_SEC)."""
 HOVER_LEARN_TC_S = 10.0
 HOVER_MIN, HOVER_MAX = 0.125, 0.6875
+FLT_EPSILON = 1.1920929e-07
+"""ArduPilot's is_zero(): |x| < FLT_EPSILON (AP_Math.h)."""
 EKF_FAILSAFE_S = 1.0
 LAND_PAUSE_S = 4.0
 NOT_ARMABLE = frozenset({CopterMode.LAND, CopterMode.RTL, CopterMode.BRAKE, CopterMode.AUTO})
@@ -402,13 +404,16 @@ class ArduCopterFcu:
         q_ned_frd: Quat,
         w_frd: Vec3,
         specific_force_frd: Vec3,
+        on_ground: bool = False,
     ) -> MotorCommands:
-        """One control period at sim time ``t_s`` given the truth; the plant's commands."""
+        """One control period at sim time ``t_s`` given the truth (``on_ground``: the
+        vehicle rests on the floor or a surface); the plant's commands."""
         c = self.copter
         tb = self._now(t_s)
         c.t_boot_s = tb
         raw = self.sensors.sample_imu(tb, specific_force_frd, w_frd)
-        self.ekf.update(tb, dt_s, p_ned, v_ned, q_ned_frd, raw, self.sensors.gyro_bias_frd)
+        self.ekf.update(tb, dt_s, p_ned, v_ned, q_ned_frd, raw, self.sensors.gyro_bias_frd,
+                        on_ground)
         self._imu_filters(dt_s, raw)
         self._timeline(tb)
         e = self.ekf.est
@@ -686,6 +691,13 @@ class ArduCopterFcu:
     # -- internals: hover learning ------------------------------------------------------
 
     def _hover_learn(self, dt: float) -> None:
+        """MOT_HOVER_LEARN as ``Copter::update_throttle_hover`` (ArduCopter/Attitude.cpp):
+        armed, not landed, not a manual-throttle mode, the desired climb rate zero
+        (``is_zero(pos_control->get_vel_desired_cms().z)``), level within 5 degrees and
+        the vertical speed under 0.6 m/s. The climb-rate test holds in every mode: in
+        GUIDED_NOGPS with thrust (GUID_OPTIONS 8) the vertical controller never runs and
+        its desired rate keeps the EKF's vertical speed of the moment the motors spooled
+        up, so learning happens there only if that number was exactly zero."""
         p = self.params
         if p.get_int("MOT_HOVER_LEARN") == 0 or not self.copter.armed:
             return
@@ -694,8 +706,8 @@ class ArduCopterFcu:
             return
         if self.copter.mode.has_manual_throttle:
             return
-        if not self.modes.flying_on_thrust and self.zc.vz_desired != 0.0:
-            return  # climbing or descending on purpose
+        if abs(self.zc.vz_desired) >= FLT_EPSILON:
+            return  # climbing or descending on purpose, or the rate frozen at spool-up
         e = self.ekf.est
         r, pt, _ = q_to_euler(e.q_ned_frd)
         if m.throttle <= 0.0 or abs(e.v_ned[2]) >= 0.6:

@@ -20,6 +20,12 @@ aiding is set in EKF2's terms (``configure_fusion``), from PX4's EKF2_* paramete
   (vision); otherwise vision only pulls it slowly (EKF2's height bias estimate).
   Fusion stops ``ev_timeout_s`` after the last sample. EKF2_EV_DELAY is stored but not
   modelled (samples are fused on arrival).
+- Two errors a real EKF2 showed, each zero unless the config sets it (the PX4
+  personality does: ``sitl.px4.ekf2.px4_estimator_config``), drawn from their own
+  generator so that the other errors' streams stay as they were: a tilt offset of a
+  seeded size and direction (under the slow Gauss-Markov tilt wander), and a velocity
+  noise while the vehicle rests on the ground (Gauss-Markov, short time constant),
+  which dies away with that time constant once it is off the ground.
 """
 
 from __future__ import annotations
@@ -53,6 +59,16 @@ class EstimatorConfig:
     gyro_bias_tau_s: float = 10.0
     ev_timeout_s: float = 1.0
     ev_height_bias_tau_s: float = 5.0
+    tilt_offset_min_rad: float = 0.0
+    tilt_offset_max_rad: float = 0.0
+    ground_v_sigma_m_s: float = 0.0
+    ground_v_tau_s: float = 0.2
+
+    @property
+    def has_seen_errors(self) -> bool:
+        """Whether the tilt offset or the ground velocity noise is on (they need the
+        estimator's error generator)."""
+        return self.tilt_offset_max_rad > 0.0 or self.ground_v_sigma_m_s > 0.0
 
 
 @dataclass(frozen=True)
@@ -79,9 +95,23 @@ class Estimator:
         rng: np.random.Generator,
         config: EstimatorConfig | None = None,
         origin_ned: Vec3 = (0.0, 0.0, 0.0),
+        error_rng: np.random.Generator | None = None,
     ) -> None:
+        """rng: the generator of the error processes; error_rng: that of the tilt offset
+        and the ground velocity noise (needed when the config sets them)."""
         self.config = c = config or EstimatorConfig()
         self._rng = rng
+        if c.has_seen_errors and error_rng is None:
+            raise ValueError("a tilt offset or ground velocity noise needs error_rng")
+        self._error_rng = error_rng
+        self._tilt_offset = (0.0, 0.0)
+        if error_rng is not None and c.tilt_offset_max_rad > 0.0:
+            size = float(error_rng.uniform(c.tilt_offset_min_rad, c.tilt_offset_max_rad))
+            heading = float(error_rng.uniform(0.0, 2.0 * math.pi))
+            self._tilt_offset = (size * math.cos(heading), size * math.sin(heading))
+        self._e_vg = [0.0, 0.0, 0.0]
+        self._vg_normals: list[float] = []
+        self._i_vg = 0
         e = rng.standard_normal(8)
         # Local frame origin at the boot position: the error starts at -origin.
         self._origin = [-origin_ned[0], -origin_ned[1], -origin_ned[2]]
@@ -163,8 +193,10 @@ class Estimator:
         q_true_ned_frd: Quat,
         imu: ImuSample,
         gyro_bias_true_frd: Vec3,
+        on_ground: bool = False,
     ) -> None:
-        """Advance the estimate to ``t_s`` given the truth and the newest IMU sample."""
+        """Advance the estimate to ``t_s`` given the truth and the newest IMU sample;
+        ``on_ground``: the vehicle rests on the floor or a surface (the truth's contact)."""
         c = self.config
         self._t = t_s
         n = self._next_normals()
@@ -205,6 +237,9 @@ class Estimator:
             self._pending = None
             self._ev_touched = True
 
+        if c.ground_v_sigma_m_s > 0.0:
+            self._ground_velocity_noise(dt_s, on_ground)
+
         o = self._origin
         self.p_ned = (
             p_true_ned[0] + o[0] + self._e_p[0],
@@ -212,13 +247,16 @@ class Estimator:
             p_true_ned[2] + o[2] + self._e_p[2] + self._e_z_boot,
         )
         vn = c.v_noise_m_s
+        vg = self._e_vg
         self.v_ned = (
-            v_true_ned[0] + self._e_v[0] + vn * n[6],
-            v_true_ned[1] + self._e_v[1] + vn * n[7],
-            v_true_ned[2] + self._e_v[2] + vn * n[8],
+            v_true_ned[0] + self._e_v[0] + vn * n[6] + vg[0],
+            v_true_ned[1] + self._e_v[1] + vn * n[7] + vg[1],
+            v_true_ned[2] + self._e_v[2] + vn * n[8] + vg[2],
         )
-        # Tilt errors are milliradians: a first-order rotation is exact enough.
-        q_err = (1.0, 0.5 * att[0], 0.5 * att[1], 0.0)
+        # Tilt errors are a few degrees at most: a first-order rotation (normalised) is
+        # exact to a small fraction of them.
+        off = self._tilt_offset
+        q_err = (1.0, 0.5 * (att[0] + off[0]), 0.5 * (att[1] + off[1]), 0.0)
         h = 0.5 * att[2]
         q_yaw_err = (math.cos(h), 0.0, 0.0, math.sin(h))
         self.q_ned_frd = q_normalize(q_mul(q_yaw_err, q_mul(q_true_ned_frd, q_err)))
@@ -250,6 +288,29 @@ class Estimator:
             i = 0
         self._i_normal = i + 9
         return self._normals[i:i + 9]
+
+    def _ground_velocity_noise(self, dt_s: float, on_ground: bool) -> None:
+        """Step the ground velocity noise (3 Gauss-Markov processes, m/s): driven while
+        on the ground, decaying in the air."""
+        c = self.config
+        a = math.exp(-dt_s / c.ground_v_tau_s)
+        e = self._e_vg
+        if not on_ground:
+            e[0] *= a
+            e[1] *= a
+            e[2] *= a
+            return
+        i = self._i_vg
+        if i >= len(self._vg_normals):
+            assert self._error_rng is not None
+            self._vg_normals = self._error_rng.standard_normal(3 * 64).tolist()
+            i = 0
+        self._i_vg = i + 3
+        n = self._vg_normals
+        g = _gm_gain(a, c.ground_v_sigma_m_s)
+        e[0] = a * e[0] + g * n[i]
+        e[1] = a * e[1] + g * n[i + 1]
+        e[2] = a * e[2] + g * n[i + 2]
 
     def _fuse(self, s: VisionSample, p_true: Vec3, v_true: Vec3, q_true: Quat) -> None:
         ctrl = self._ev_ctrl

@@ -41,10 +41,11 @@ class FlightController(Protocol):
 
     def control_step(self, t_s: float, dt_s: float, p_ned: Vec3, v_ned: Vec3,
                      q_ned_frd: Quat, w_frd: Vec3,
-                     specific_force_frd: Vec3) -> MotorCommands:
+                     specific_force_frd: Vec3, on_ground: bool = False) -> MotorCommands:
         """One control period at sim time ``t_s`` (s, lasting ``dt_s``) given the true
         position (m, NED), velocity (m/s, NED), attitude (FRD in NED), body rates
-        (rad/s, FRD) and specific force (m/s^2, FRD); the plant's motor commands."""
+        (rad/s, FRD), specific force (m/s^2, FRD) and contact (resting on the floor or
+        a surface); the plant's motor commands."""
         ...
 
     def flight_state(self) -> FlightState:

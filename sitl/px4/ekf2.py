@@ -2,8 +2,33 @@
 
 from __future__ import annotations
 
-from sitl.common.estimator import Estimator
+import math
+from dataclasses import replace
+
+from sitl.common.estimator import Estimator, EstimatorConfig
 from sitl.px4.params import ParamTable
+
+
+def px4_estimator_config(base: EstimatorConfig | None = None) -> EstimatorConfig:
+    """The shared estimate model with the errors a real EKF2 showed on PX4's SIH
+    quadrotor with external vision fused and GPS off (PX4 main, December 2026; measured
+    against SIH's truth, HIL_STATE_QUATERNION):
+
+    - attitude: the roll estimate off by -1.65 to -2.06 degrees on average over a hover
+      (pitch under 0.4): a tilt offset of 1 to 2 degrees, in a seeded direction, under
+      the model's slow wander;
+    - velocity on the ground (LOCAL_POSITION_NED, ODOMETRY): 3-D speed p50 0.10-0.12 m/s,
+      p90 0.16-0.27 m/s while the vehicle stood still. Gauss-Markov noise of 0.07 m/s
+      per axis gives p50 0.11 and p90 0.18 m/s (a Maxwell distribution: 1.54 and 2.50
+      sigma); its time constant, 0.2 s, was not measured (a guess at the contact's).
+    """
+    return replace(
+        base or EstimatorConfig(),
+        tilt_offset_min_rad=math.radians(1.0),
+        tilt_offset_max_rad=math.radians(2.0),
+        ground_v_sigma_m_s=0.07,
+        ground_v_tau_s=0.2,
+    )
 
 
 def configure_ekf2(estimator: Estimator, params: ParamTable) -> None:

@@ -93,9 +93,11 @@ class Px4Fcu:
     ) -> None:
         self.config = c = config or FcuConfig()
         self.params = params
-        sensor_rng, est_rng = rng.spawn(2)
+        # A third child leaves the first two (and so their streams) as they were.
+        sensor_rng, est_rng, est_error_rng = rng.spawn(3)
         self.sensors = Sensors(sensor_rng, c.sensor_noise)
-        self.estimator = Estimator(est_rng, c.estimator, origin_ned=start_p_ned)
+        self.estimator = Estimator(est_rng, c.estimator, origin_ned=start_p_ned,
+                                   error_rng=est_error_rng)
         self.commander = Commander(params)
         self.att_ctrl = AttitudeControl()
         self.rate_ctrl = RateControl()
@@ -259,12 +261,15 @@ class Px4Fcu:
         q_ned_frd: Quat,
         w_frd: Vec3,
         specific_force_frd: Vec3,
+        on_ground: bool = False,
     ) -> MotorCommands:
-        """One control period at ``t_s`` given the truth; returns the motor commands."""
+        """One control period at ``t_s`` given the truth (``on_ground``: the vehicle
+        rests on the floor or a surface); returns the motor commands."""
         self.t_s = t_s
         imu = self.sensors.sample_imu(t_s, specific_force_frd, w_frd)
         est = self.estimator
-        est.update(t_s, dt_s, p_ned, v_ned, q_ned_frd, imu, self.sensors.gyro_bias_frd)
+        est.update(t_s, dt_s, p_ned, v_ned, q_ned_frd, imu, self.sensors.gyro_bias_frd,
+                   on_ground)
         health = self.health()
         if self.home is None and health.local_position_valid:
             self._set_home()

@@ -11,8 +11,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sitl.common.estimator import EstimatorConfig
 from sitl.common.fmath import Vec3
 from sitl.common.sensors import SensorNoise
+from sitl.px4.ekf2 import px4_estimator_config
 from sitl.px4.face import FaceConfig, Px4Face
 from sitl.px4.fcu import FcuConfig, Px4Fcu
 from sitl.px4.params import SIH_QUADX_AIRFRAME, ParamTable
@@ -37,11 +39,14 @@ def build_px4(
     start_yaw_rad: float,
     links: Sequence[LinkMode],
     first_heartbeat_s: float = 0.0,
+    estimate_errors: bool = True,
 ) -> Px4Personality:
     """Parameters, FCU and MAVLink face of one PX4; ``links`` gives each link's mode,
-    ``first_heartbeat_s`` the sim time its streams start (s)."""
+    ``first_heartbeat_s`` the sim time its streams start (s); ``estimate_errors``: EKF2's
+    estimate with the errors a real one showed (``sitl.px4.ekf2.px4_estimator_config``)."""
     params = ParamTable(overrides={**SIH_QUADX_AIRFRAME, **dict(fcu_section)})
-    fcu = Px4Fcu(params, rng, FcuConfig(sensor_noise=sensor_noise),
+    estimator = px4_estimator_config() if estimate_errors else EstimatorConfig()
+    fcu = Px4Fcu(params, rng, FcuConfig(estimator=estimator, sensor_noise=sensor_noise),
                  start_p_ned=start_p_ned, start_yaw_rad=start_yaw_rad)
     face = Px4Face(fcu, FaceConfig(links=tuple(links), first_heartbeat_s=first_heartbeat_s))
     return Px4Personality(params, fcu, face)

@@ -88,6 +88,10 @@ noise:
     freezes: []                        # [[start_s, end_s], ...]: the last pose repeated
     spoofs: []                         # [{window: [start_s, end_s], jump_ned_m: [x, y, z],
                                        #   drift_ned_m_s: [x, y, z]}, ...]
+  # The flight controller's estimate as a real one's: on PX4 a 1-2 degree tilt offset and
+  # a velocity noisy on the ground, as EKF2 showed on SIH (sitl/px4/ekf2.py); false
+  # leaves only the small wander of the shared model (sitl/common/estimator.py).
+  fcu_estimate_errors: true
 
 fcu:                                   # what the flight controller believes
   MPC_THR_HOVER: 0.50

@@ -75,6 +75,11 @@ def _span(log: Log, state: str, nth: int = 0) -> tuple[float, float]:
     return matches[nth]
 
 
+def _raised(log: Log) -> list[tuple[float, str]]:
+    """(t_s, name) of the rows whose failsafe column is set: the steps they were raised."""
+    return [(float(t), str(f)) for t, f in zip(log["t_s"], log["failsafe"], strict=True) if f]
+
+
 def _between(log: Log, t0: float, t1: float) -> npt.NDArray[np.bool_]:
     return (log["t_s"] >= t0) & (log["t_s"] <= t1)
 
@@ -129,7 +134,10 @@ def test_short_mocap_dropout_holds_on_the_fcu_estimate_then_resumes(
     assert back_at - 0.05 < resumed < back_at + 0.1
     assert hold_to - hold_from < MOCAP_HOLD_S
     hold = _between(log, hold_from, hold_to)
-    assert np.all(log["failsafe"][hold] == "MOCAP_LOST")
+    assert _raised(log) == [(hold_from, "MOCAP_LOST")]  # once, not at every step held
+    # the attitude too: the FCU's while mocap is stale, mocap's while it is fresh
+    assert set(log["att_source"][_between(log, hold_from, DROPOUT_END_S - 0.01)]) == {"fcu"}
+    assert set(log["att_source"][log["mission_state"] == "HOVER"]) == {"mocap"}
     # held in place on the FCU's estimate (live, unlike the last mocap pose, which froze):
     # within 10 cm of where the hold began
     p_hold = np.column_stack([log["p_n_m"], log["p_e_m"], log["p_d_m"]])[hold]
@@ -150,12 +158,11 @@ def test_long_mocap_loss_lands_on_the_fcu_estimate_and_disarms(tmp_path: Path, f
     ]  # fmt: skip
     log = read_controller_log(flight_dir(tmp_path / "logs"))
     hold_from, _ = _span(log, "HOLD")
-    land_from, land_to = _span(log, "LAND")
+    land_from, _ = _span(log, "LAND")
     stale_at = DROPOUT_START_S + MOCAP_STALE_S
     assert stale_at - 0.05 < hold_from < stale_at + 0.1
     assert land_from - hold_from == pytest.approx(MOCAP_HOLD_S, abs=0.05)
-    land = _between(log, land_from, land_to)
-    assert np.all(log["failsafe"][land] == "MOCAP_TIMEOUT")
+    assert _raised(log) == [(hold_from, "MOCAP_LOST"), (land_from, "MOCAP_TIMEOUT")]
     _assert_flew_safely_and_landed(log)
     # mocap never came back: all the daemon got is the 10 s before the dropout (120 Hz,
     # ATT_POS_MOCAP and ODOMETRY each)
@@ -303,7 +310,7 @@ def test_sigterm_mid_hover_lands_writes_the_summary_and_closes_the_sitl(
     assert s["tracking_steps"] < 1500  # the 20 s hover was cut short
     log = read_controller_log(flight_dir(tmp_path / "logs"))
     land_from, _ = _span(log, "LAND")
-    assert np.all(log["failsafe"][log["t_s"] >= land_from] == "SHUTDOWN")
+    assert _raised(log) == [(land_from, "SHUTDOWN")]
     _assert_flew_safely_and_landed(log)
     deadline = time.monotonic() + 5.0
     while _alive(sitl[0][0]) and time.monotonic() < deadline:

@@ -11,7 +11,10 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
+
+from sav_offboard.logs.flightlog import read_controller_log
 
 
 @pytest.mark.integration
@@ -41,6 +44,15 @@ def test_hover_takes_off_hovers_lands_and_disarms(
     assert s["link"]["mocap"]["received"] > 0
     logs = list((tmp_path / "logs").glob("flight-*/mavlink.tlog"))
     assert logs and logs[0].stat().st_size > 0
+    # Flown on mocap's attitude, and the FCU's tilt error (the SITL's EKF2 is 1-2 degrees
+    # off, as a real one) measured and carried into the setpoints: without it the hover
+    # sat 6-7 cm off to the side (the FCU held the vehicle tilted by its error)
+    log = read_controller_log(logs[0].parent)
+    hover = log["mission_state"] == "HOVER"
+    assert set(log["att_source"][hover]) == {"mocap"}
+    tilt_deg = np.degrees(np.hypot(log["fcu_tilt_x_rad"], log["fcu_tilt_y_rad"]))[hover]
+    assert tilt_deg.min() > 0.8 and tilt_deg.max() < 2.5
+    assert max(s["rmse_m"].values()) < 0.02
 
 
 @pytest.mark.integration

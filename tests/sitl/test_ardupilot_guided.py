@@ -99,12 +99,31 @@ def test_direct_thrust_with_guid_options_8_has_no_altitude_hold() -> None:
         p.run_for(0.5)
         v2 = _gpi(p)[1]
         assert v2 < v1 - 0.5
-        # The true hover throttle differs from the belief, which is learnt slowly.
+        # The true hover throttle differs from the belief, and nothing learns it: the
+        # desired climb rate ArduCopter's hover learning tests stays frozen at the EKF's
+        # vertical speed of the spool-up, a noise-sized number (Copter::update_throttle_hover).
+        belief = sim.fcu.params.get("MOT_THST_HOVER")
+        assert sim.fcu.zc.vz_desired != 0.0
         hold.height_m = 1.5
         p.run_for(10.0, each=hold)
-        learnt = sim.fcu.params.get("MOT_THST_HOVER")
-        assert 0.46 < learnt < 0.495
+        assert sim.fcu.params.get("MOT_THST_HOVER") == belief
         assert abs(hold.integral) > 0.05  # the client's integrator found the difference
+
+
+def test_direct_thrust_learns_the_hover_throttle_only_if_the_frozen_climb_rate_is_zero() -> None:
+    with running_ap_sim() as (sim, conn):
+        p = ApPilot(conn)
+        t_armed = _armed_in_nogps(p, 8)
+        p.thrust = 0.0
+        p.run_until(lambda q: q.t_s > t_armed + 3.0, 200)
+        hold = ThrustHold(1.0)
+        _climb_to(p, 1.0, hold)
+        belief = sim.fcu.params.get("MOT_THST_HOVER")
+        # The rare spool-up at an EKF vertical speed of exactly zero: is_zero() passes.
+        sim.fcu.zc.vz_desired = 0.0
+        p.run_for(10.0, each=hold)
+        learnt = sim.fcu.params.get("MOT_THST_HOVER")
+        assert 0.46 < learnt < 0.495 and learnt != belief
 
 
 def test_non_unit_quaternion_drops_the_whole_message() -> None:

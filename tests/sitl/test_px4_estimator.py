@@ -10,7 +10,7 @@ import pytest
 from sitl.common.estimator import Estimator, VisionSample
 from sitl.common.fmath import q_from_euler, q_yaw
 from sitl.common.sensors import ImuSample
-from sitl.px4.ekf2 import configure_ekf2
+from sitl.px4.ekf2 import configure_ekf2, px4_estimator_config
 from sitl.px4.params import ParamTable
 
 LEVEL = (1.0, 0.0, 0.0, 0.0)
@@ -108,3 +108,65 @@ def test_same_seed_same_estimate() -> None:
     run(a, 0.0, 2.0)
     run(b, 0.0, 2.0)
     assert a.p_ned == b.p_ned and a.q_ned_frd == b.q_ned_frd
+
+
+def _seen(seed: int) -> Estimator:
+    """An estimate with the errors EKF2 showed on SIH, vision fused."""
+    p = ParamTable()
+    p.set("EKF2_EV_CTRL", 15)
+    p.set("EKF2_HGT_REF", 3)
+    rng = np.random.default_rng(seed)
+    est = Estimator(rng, px4_estimator_config(), error_rng=np.random.default_rng(seed + 100))
+    configure_ekf2(est, p)
+    return est
+
+
+def _tilt_deg(q: tuple[float, float, float, float]) -> float:
+    return math.degrees(2.0 * math.asin(min(1.0, math.hypot(q[1], q[2]))))
+
+
+def test_the_seen_tilt_error_is_1_to_2_degrees_in_a_seeded_direction() -> None:
+    tilts, directions = [], []
+    for seed in range(12):
+        est = _seen(seed)
+        run(est, 0.0, 4.0)
+        tilts.append(_tilt_deg(est.q_ned_frd))
+        directions.append(math.atan2(est.q_ned_frd[2], est.q_ned_frd[1]))
+        run(est, 4.0, 34.0)  # slowly varying: half a minute later it is still there
+        assert abs(_tilt_deg(est.q_ned_frd) - tilts[-1]) < 0.5
+    assert min(tilts) > 0.9 and max(tilts) < 2.3
+    assert np.ptp(directions) > 2.0  # not one direction for every seed
+    again = _seen(3)
+    run(again, 0.0, 4.0)
+    assert _tilt_deg(again.q_ned_frd) == tilts[3]
+
+
+def _speeds(est: Estimator, t0: float, t1: float, on_ground: bool) -> list[float]:
+    out, t = [], t0
+    while t < t1 - 1e-9:
+        est.update(t, 0.004, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), LEVEL, IMU, (0.0, 0.0, 0.0),
+                   on_ground)
+        out.append(math.sqrt(sum(v * v for v in est.v_ned)))
+        t += 0.004
+    return out
+
+
+def test_the_velocity_is_as_noisy_on_the_ground_as_ekf2s_and_quiet_in_the_air() -> None:
+    est = _seen(5)
+    ground = np.array(_speeds(est, 0.0, 120.0, on_ground=True))
+    # PX4 on SIH, standing still: 3-D speed p50 0.10-0.12 m/s, p90 0.16-0.27 m/s
+    assert 0.09 < np.percentile(ground, 50) < 0.13
+    assert 0.15 < np.percentile(ground, 90) < 0.27
+    air = np.array(_speeds(est, 120.0, 130.0, on_ground=False))
+    assert np.percentile(air[250:], 99) < 0.05  # gone a second after lift-off
+
+
+def test_without_the_seen_errors_the_estimate_is_what_it_was() -> None:
+    plain = Estimator(np.random.default_rng(9))
+    with_rng = Estimator(np.random.default_rng(9), error_rng=np.random.default_rng(1))
+    for est in (plain, with_rng):
+        _speeds(est, 0.0, 5.0, on_ground=True)
+    assert plain.q_ned_frd == with_rng.q_ned_frd and plain.v_ned == with_rng.v_ned
+    assert _tilt_deg(plain.q_ned_frd) < 0.6
+    with pytest.raises(ValueError, match="error_rng"):
+        Estimator(np.random.default_rng(9), px4_estimator_config())

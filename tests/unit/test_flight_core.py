@@ -269,3 +269,23 @@ def test_landing_holds_the_observers_estimate_near_the_ground_then_ramps_to_idle
     assert all(b <= a + 1e-12 for a, b in itertools.pairwise(thrusts))
     assert out.status.mission_state == "DISARM" and out.command is not None
     assert thrusts[-1] < 0.1 and out.command.thrust_norm == dompc.idle_thrust_norm
+
+
+def test_the_failsafe_column_names_a_failsafe_at_the_step_it_is_raised_only() -> None:
+    world = World(_core())
+    world.until(MissionState.TAKEOFF)
+    rows = [world.tick(shutdown_requested=True).record for _ in range(50)]
+    names = [r.failsafe for r in rows if r is not None]
+    assert len(names) == 50
+    assert names[0] == "SHUTDOWN" and names[1:] == [""] * 49  # it stays active all along
+    assert world.core.stats.failsafes == ["SHUTDOWN"]
+
+
+def test_a_failsafe_raised_at_a_step_without_a_row_goes_into_the_next_row() -> None:
+    world = World(_core())
+    world.until(MissionState.TAKEOFF)
+    assert world.tick(shutdown_requested=True, p_ned=None).record is None
+    out = world.tick(shutdown_requested=True)
+    # ... with the one raised at this step (the estimate-less step failed the controller)
+    assert out.record is not None and out.record.failsafe == "SHUTDOWN;SOLVER_FAILED"
+    assert world.tick(shutdown_requested=True).record.failsafe == ""  # type: ignore[union-attr]

@@ -84,6 +84,8 @@ def _record(i: int, rng: np.random.Generator) -> ControllerRecord:
         failsafe="" if i < 40 else "MOCAP_LOST",
         gripper_pwm_us=1600.0,
         gripper_p_kpa=float("nan") if i == 0 else 40.0 + i,
+        att_source="mocap" if i < 50 else "fcu",
+        fcu_tilt_frd=(0.03, -0.001 * i) if i < 50 else (0.0, 0.0),
     )
 
 
@@ -112,6 +114,9 @@ def test_controller_log_round_trip(tmp_path: Path) -> None:
     assert cols["mission_state"][0] == "TAKEOFF" and cols["mission_state"][59] == "GRASP"
     assert cols["status"][0] == "SOLVER_FAILED" and cols["status"][1] == "OK"
     assert cols["failsafe"][39] == "" and cols["failsafe"][40] == "MOCAP_LOST"
+    assert cols["att_source"].tolist() == ["mocap"] * 50 + ["fcu"] * 10
+    np.testing.assert_allclose(cols["fcu_tilt_x_rad"], [r.fcu_tilt_frd[0] for r in records])
+    np.testing.assert_allclose(cols["fcu_tilt_y_rad"], [r.fcu_tilt_frd[1] for r in records])
 
 
 def test_phase_times_are_the_last_columns(tmp_path: Path) -> None:
@@ -123,10 +128,11 @@ def test_phase_times_are_the_last_columns(tmp_path: Path) -> None:
                                              tick_s=1.9e-3))  # fmt: skip
     log.close()
     header = (tmp_path / "controller.csv").read_text().splitlines()[0].split(",")
-    # appended after the name columns: older readers keep their places
+    # appended after the name columns, and later ones after them: older readers keep
+    # their places
     assert header[header.index("failsafe") + 1 :] == [
         "inputs_time_s", "observer_time_s", "mission_time_s", "send_time_s", "log_time_s",
-        "tick_time_s",
+        "tick_time_s", "att_source", "fcu_tilt_x_rad", "fcu_tilt_y_rad",
     ]  # fmt: skip
     cols = read_controller_log(tmp_path)
     assert np.isnan(cols["tick_time_s"][0]) and np.isnan(cols["observer_time_s"][0])
@@ -143,6 +149,22 @@ def test_an_older_log_reads_with_phase_times_unknown(tmp_path: Path) -> None:
     path.write_text("t_s,solve_time_s,mission_state\n0.0,0.0005,HOVER\n")
     cols = read_controller_log(path)
     assert np.isnan(cols["tick_time_s"]).all() and len(cols["send_time_s"]) == 1
+    assert cols["att_source"].tolist() == [""]
+
+
+def test_a_log_written_before_the_attitude_columns_reads_with_them_unknown(tmp_path: Path) -> None:
+    rng = np.random.default_rng(4)
+    log = FlightLog(tmp_path)
+    for i in range(3):
+        log.record_controller(_record(i, rng))
+    log.close()
+    path = tmp_path / "controller.csv"
+    rows = path.read_text().splitlines()
+    path.write_text("".join(r.rsplit(",", 3)[0] + "\n" for r in rows))  # as written before
+    cols = read_controller_log(path)
+    assert len(cols["t_s"]) == 3 and cols["att_source"].tolist() == ["", "", ""]
+    assert np.isnan(cols["fcu_tilt_x_rad"]).all() and np.isnan(cols["fcu_tilt_y_rad"]).all()
+    assert cols["mission_state"].tolist() == ["TAKEOFF"] * 3
 
 
 def test_truncated_last_row_is_skipped(tmp_path: Path) -> None:
