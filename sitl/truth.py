@@ -17,6 +17,9 @@ AIRBORNE_M = 0.05
 """Above the start height by this much: in the air (a touchdown is counted after it)."""
 ON_FLOOR_M = 0.01
 """Within this of the start height (the vehicle resting on its legs): on the floor."""
+ASCENT_END_M = 0.05
+"""The first ascent (the take-off) ends when the vehicle is this far below its highest
+point so far, m (the first descent: a landing or a move down)."""
 
 
 @dataclass
@@ -28,10 +31,12 @@ class TruthRecorder:
     touchdown_speeds_m_s: list[float] = field(default_factory=list)
     max_height_m: float = 0.0
     max_distance_m: float = 0.0
+    takeoff_max_climb_m_s: float = 0.0
     track: list[tuple[float, float, float, float]] = field(default_factory=list)
     _airborne: bool = False
     _max_down_m_s: float = 0.0
     _next_track_s: float = 0.0
+    _ascending: bool = True
 
     def observe(self, t_s: float, p_ned: tuple[float, float, float],
                 v_ned: tuple[float, float, float]) -> None:
@@ -41,6 +46,10 @@ class TruthRecorder:
         x0, y0, z0 = self.start_ned_m
         height_m = z0 - p_ned[2]
         self.max_height_m = max(self.max_height_m, height_m)
+        if self._ascending:
+            # the take-off's jump off the floor and its climb, before the first descent
+            self.takeoff_max_climb_m_s = max(self.takeoff_max_climb_m_s, -float(v_ned[2]))
+            self._ascending = height_m > self.max_height_m - ASCENT_END_M
         dist = math.sqrt((p_ned[0] - x0) ** 2 + (p_ned[1] - y0) ** 2 + height_m**2)
         self.max_distance_m = max(self.max_distance_m, dist)
         if height_m > AIRBORNE_M:
@@ -62,11 +71,13 @@ class TruthRecorder:
 
     def summary(self) -> dict[str, Any]:
         """JSON-ready: touchdown_speeds_m_s, max_height_m, max_distance_m (from the start,
-        m), in_air_at_end, track [[t_s, x, y, z], ...] (NED m)."""
+        m), takeoff_max_climb_m_s (the fastest true climb before the first descent of
+        ``ASCENT_END_M``, m/s), in_air_at_end, track [[t_s, x, y, z], ...] (NED m)."""
         return {
             "touchdown_speeds_m_s": list(self.touchdown_speeds_m_s),
             "max_height_m": round(self.max_height_m, 4),
             "max_distance_m": round(self.max_distance_m, 4),
+            "takeoff_max_climb_m_s": round(self.takeoff_max_climb_m_s, 4),
             "in_air_at_end": self._airborne,
             "track": [list(row) for row in self.track],
         }

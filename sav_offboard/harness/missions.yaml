@@ -68,3 +68,10 @@ grasp-bottle:
     # The paper lifted the bottle to 0.6 m first, to settle the grip on the sloshing water.
     grasp: {object_ne_m: [1.5, 0.0], grasp_altitude_m: 0.4141, lift_altitude_m: 0.6,
             dropoff_ne_m: [3.5, 0.0]}
+# Hover thrust 20 % off the truth, both ways (the FCU's and so the daemon's stays 0.50).
+hover-heavy:
+  control: {observer: *sitl_observer}
+  mission: {kind: hover, hover: {duration_s: 8.0}}
+hover-light:
+  control: {observer: *sitl_observer}
+  mission: {kind: hover, hover: {duration_s: 8.0}}
