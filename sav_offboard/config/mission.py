@@ -86,15 +86,32 @@ class TakeoffConfig(Section):
     altitude_m: float = 1.0
     """Altitude to climb to above the NED origin, m (z = -altitude_m)."""
     speed_m_s: float = 0.3
-    """Average climb speed, m/s."""
+    """The climb's top speed after lift-off, m/s (a minimum-jerk climb: its average
+    speed is 8/15 of this)."""
     observer_height_m: float = 0.1
-    """In take-off and landing, the observer's output is applied only above this height
-    over the take-off point, m: below it ground contact and ground effect are not a
-    payload (the vehicle is clear of its own landing gear and most of the ground effect)."""
+    """The observer's output is applied only above this height over the take-off point,
+    m, in every state: below it ground contact and ground effect are not a payload (the
+    vehicle is clear of its own landing gear and most of the ground effect), and a vehicle
+    pushed onto the floor in flight does not teach the observer the floor's reaction."""
+    liftoff_start: float = 0.6
+    """The lift-off's thrust ramp starts at this fraction of the configured hover thrust
+    (below any vehicle within 40 % of its configured weight)."""
+    liftoff_rate_s: float = 0.15
+    """... and rises by this fraction of the configured hover thrust per second."""
+    liftoff_max: float = 1.6
+    """... up to this fraction of it, where it holds."""
+    liftoff_height_m: float = 0.02
+    """Lift-off: the mocap height this far above the take-off point, m; the thrust then
+    (less the ramp's rise since it passed the weight) is the hover thrust's estimate."""
+    liftoff_timeout_s: float = 10.0
+    """No lift-off this long after the ramp began: back to idle and disarm, s."""
 
     def check(self, c: Checks) -> None:
-        c.positive("altitude_m", "speed_m_s")
+        c.positive("altitude_m", "speed_m_s", "liftoff_start", "liftoff_rate_s",
+                   "liftoff_height_m", "liftoff_timeout_s")  # fmt: skip
         c.non_negative("observer_height_m")
+        c.that(self.liftoff_max > self.liftoff_start, "liftoff_max",
+               "must be above liftoff_start")  # fmt: skip
 
 
 @dataclass(frozen=True)

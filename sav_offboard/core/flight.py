@@ -33,10 +33,11 @@ from sav_offboard.control.types import (
     ReferenceSample,
     VehicleState,
 )
+from sav_offboard.core.hover import hover_disturbance_ned, hover_thrust_of, liftoff_hover_thrust
 from sav_offboard.core.restart import FOUND_ARMED, GuardStep, StartGuard
 from sav_offboard.core.snapshot import TelemetrySnapshot
 from sav_offboard.core.stats import FlightStats
-from sav_offboard.frames import GRAVITY_M_S2, FloatArray, quat_to_euler
+from sav_offboard.frames import GRAVITY_M_S2, FloatArray, quat_to_euler, quat_to_rotmat
 from sav_offboard.logs.flightlog import ControllerRecord
 from sav_offboard.mission.machine import Mission
 from sav_offboard.mission.types import (
@@ -139,8 +140,17 @@ class FlightCore:
         self.grasped = False
         """A grasp passed its checks (added mass), not pressure alone."""
         self._last_tick_s = -math.inf
-        self._observer_aloft = False
-        self._last_d_ned: FloatArray | None = None  # the last applied, held in the landing
+        self._observer_was_on = False
+        # the disturbance in use while the observer is off in the air (from the lift-off's
+        # hover thrust, then the observer's last), and where it starts when it comes on
+        self._held_d_ned: FloatArray | None = None
+        self.hover_estimate_norm = math.nan
+        """The hover thrust as measured (normalised): at lift-off, then by the observer
+        (NaN: not airborne yet)."""
+        self.liftoff_hover_norm = math.nan
+        """The newest lift-off's hover thrust (normalised; NaN: none yet), for the summary."""
+        self.learnt_hover_norm = math.nan
+        """The observer's newest hover thrust, payload included (normalised; NaN: none)."""
         self._last_command: AttitudeThrustCommand | None = None
         self._trouble: CommandStatus | None = None
         self._trouble_ticks = 0
@@ -202,27 +212,33 @@ class FlightCore:
         t1_ns = self._timer()
         out = self.mission.step(now_s, self._mission_inputs(snap, est))
         t2_ns = self._timer()
-        # The observer's first switch-on since the ground, in whichever state it comes
-        # (TAKEOFF, or GOTO_START when the take-off ends below the switch-on height)
-        lifted_off = out.observer_on and not self._observer_aloft
-        if out.observer_on:
-            self._observer_aloft = True
-        elif not snap.armed:
-            self._observer_aloft = False
-        if lifted_off and state is not None:
-            # Ground contact is no disturbance to carry into the air: start afresh.
-            self.observer.reset(state.p_ned, state.v_ned)
+        if not snap.armed:
+            self._held_d_ned = None
+            self.hover_estimate_norm = math.nan
+        if out.lifted_off:
+            self._lifted_off()
+        # The observer learns only while on. Whenever it comes on (clear of the ground,
+        # in whichever state), it starts afresh from the disturbance in use: ground
+        # contact is no disturbance to carry into the air.
+        switched_on = out.observer_on and not self._observer_was_on
+        self._observer_was_on = out.observer_on
+        if switched_on and state is not None:
+            d0_ned = self._held_d_ned if self._held_d_ned is not None else np.zeros(3)
+            d0_frd = quat_to_rotmat(state.q_ned_frd).T @ d0_ned
+            self.observer.reset(state.p_ned, state.v_ned, d0_frd)
             est = None
         apply_d = self._feed_d and out.observer_on and est is not None
-        d_ned = est.d_ned if apply_d and est is not None else np.zeros(3)
-        if apply_d:
-            self._last_d_ned = d_ned
-        elif out.state is MissionState.LAND and self._feed_d and self._last_d_ned is not None:
-            # Near the ground the observer would learn the floor's reaction; what it knew
-            # above (a payload, a hover-thrust error) still holds: keep it to touchdown.
-            d_ned = self._last_d_ned
-        elif out.state is not MissionState.LAND:
-            self._last_d_ned = None
+        d_ned = np.zeros(3)
+        if apply_d and est is not None:
+            d_ned = est.d_ned
+            self._held_d_ned = d_ned
+            self.hover_estimate_norm = hover_thrust_of(float(d_ned[2]), self.hover_thrust_norm)
+            self.learnt_hover_norm = self.hover_estimate_norm
+        elif self._feed_d and self._held_d_ned is not None:
+            # Off in the air (near the ground, in ground contact): what the observer knew
+            # above (a payload, the hover-thrust error) still holds; the floor's reaction
+            # is not learnt.
+            d_ned = self._held_d_ned
         cmd, ref_sample = self._command(out, state, d_ned, snap.idle_thrust_norm)
         self._last_command = cmd if cmd is not None else self._last_command
         if out.failsafe is not None:
@@ -267,6 +283,22 @@ class FlightCore:
         return TickOutput(
             cmd, self._requests(now_s, out), out.gripper_pwm_us, record, status, out.done
         )
+
+    def _lifted_off(self) -> None:
+        """The take-off's lift-off: the ramp's thrust now, less its rise since it passed
+        the weight, is the hover thrust; the controllers carry it as a vertical
+        disturbance until the observer, clear of the ground, takes over from it."""
+        tk = self._mission_config.takeoff
+        thrust = self._last_command.thrust_norm if self._last_command else math.nan
+        if not math.isfinite(thrust):
+            return
+        rate = tk.liftoff_rate_s * self.hover_thrust_norm
+        self.hover_estimate_norm = liftoff_hover_thrust(thrust, rate, tk.liftoff_height_m)
+        self.liftoff_hover_norm = self.hover_estimate_norm
+        self._held_d_ned = hover_disturbance_ned(self.hover_estimate_norm,
+                                                 self.hover_thrust_norm)  # fmt: skip
+        log.info("lift-off at thrust %.3f: hover thrust %.3f (configured %.3f)", thrust,
+                 self.hover_estimate_norm, self.hover_thrust_norm)  # fmt: skip
 
     def _found_armed(self, now_s: float, snap: TelemetrySnapshot, guard: GuardStep) -> TickOutput:
         """A tick of a vehicle found armed at start: no setpoint, no arming, the gripper
@@ -334,6 +366,13 @@ class FlightCore:
         if mode is CommandMode.NONE:
             return None, None
         yaw = quat_to_euler(state.q_ned_frd)[2] if state is not None else 0.0
+        if mode is CommandMode.LIFTOFF:
+            tk = self._mission_config.takeoff
+            ramp_s = out.liftoff_s if math.isfinite(out.liftoff_s) else 0.0
+            fraction = min(tk.liftoff_start + tk.liftoff_rate_s * ramp_s, tk.liftoff_max)
+            thrust = min(max(fraction * self.hover_thrust_norm, 0.0), 1.0)
+            acc = thrust / self.hover_thrust_norm * GRAVITY_M_S2
+            return AttitudeThrustCommand(0.0, 0.0, yaw, thrust, acc), None
         if mode is CommandMode.IDLE:
             idle_norm = self._control.idle_thrust_norm
             if fcu_idle_thrust_norm is not None:

@@ -257,7 +257,19 @@ class Daemon:
             gc=self.gc.summary(),
             loop=_placement(self.driver.placement),
             landing=self._landing_summary(),
+            hover_thrust=self._hover_summary(),
         )
+
+    def _hover_summary(self) -> dict[str, float | None]:
+        """The hover thrust (normalised) configured, found at the newest lift-off and last
+        learnt by the observer in flight (None: not measured)."""
+        core = self.core
+
+        def finite(x: float) -> float | None:
+            return round(x, 4) if math.isfinite(x) else None
+
+        return {"configured": core.hover_thrust_norm, "at_liftoff": finite(core.liftoff_hover_norm),
+                "in_flight": finite(core.learnt_hover_norm)}  # fmt: skip
 
     def _landing_summary(self) -> dict[str, Any]:
         """The touchdown speed (mocap, m/s; None: no ground contact seen) and what became

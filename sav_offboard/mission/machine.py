@@ -13,8 +13,14 @@ TRANSPORT -> RELEASE -> RETURN -> LAND -> TOUCHDOWN -> DISARM -> DONE. The press
 fingers closed, not that they hold something; only the added mass does. A grasp not
 confirmed is abandoned (gripper open, RETURN); ``grasp_confirmed`` tells whether one was.
 Kind ``hover``: TAKEOFF -> HOVER -> LAND; kind ``trajectory``: TAKEOFF -> GOTO_START ->
-TRAJECTORY -> RETURN -> LAND. The observer's output is not applied on the ground, in
-TAKEOFF and in LAND.
+TRAJECTORY -> RETURN -> LAND. The observer's output is not applied on the ground, nor
+below ``takeoff.observer_height_m`` in any state (ground contact, ground effect).
+
+Take-off (from the floor): a level attitude at a thrust that ramps up
+(``CommandMode.LIFTOFF``, ``takeoff.liftoff_*``) until the mocap height is
+``liftoff_height_m`` above the take-off point (``MissionOutput.lifted_off``: the core takes
+the thrust then as the hover thrust), then a minimum-jerk climb from there; no lift-off
+by ``liftoff_timeout_s``: LIFTOFF_NOT_SEEN, DISARM.
 
 Landing (every kind): LAND descends (slower over its last ``land.final_height_m``) to a
 reference below the ground; ground contact is the mocap height at the take-off height
@@ -86,6 +92,8 @@ _PER_EPISODE = frozenset({FailsafeReason.MOCAP_LOST})
 
 _MIN_MOVE_M = 1e-3
 """Moves shorter than this are a hold (a MinJerk needs two distinct points)."""
+_MIN_JERK_PEAK = 15.0 / 8.0
+"""A minimum-jerk leg's top speed over its average speed."""
 _ABOVE_GROUND_RAMP = 0.2
 """The thrust ramp's pace while still above the ground's height (ground effect)."""
 _BRAKE = 0.15
@@ -134,6 +142,8 @@ class Mission:
         self._ground: GroundWatch | None = None
         self._handed_over = False  # to the FCU's land mode, on the ground (not a failsafe)
         self._idle_fraction = self._ramp_fraction = 1.0
+        self._lifting = False  # in TAKEOFF: the thrust ramp, before the lift-off is seen
+        self._lifted_off = False  # the lift-off was seen at this step
         self._ramp_t_s = math.nan
         self.touchdown_speed_m_s = math.nan
         """The fastest mocap descent just above the ground (``touchdown.IMPACT_BAND_M``)
@@ -169,6 +179,7 @@ class Mission:
         inputs = self._sanitize(inputs)
         self._in = inputs
         self._events = []
+        self._lifted_off = False
         self._requests = {}
         self._waiting = ()
         self._failsafes(inputs)
@@ -205,6 +216,7 @@ class Mission:
         cfg = self.config
         previous = self._state
         self._state = state
+        self._lifting = False
         self._entered_t_s = self._t_s
         self._since_t_s = None
         self._ack_t_s = None
@@ -217,11 +229,17 @@ class Mission:
             self._home_p_ned = p_est.copy()
             self._hold_at(p_est)
         elif state is S.TAKEOFF:
-            yaw0 = inp.yaw_rad if math.isfinite(inp.yaw_rad) else self._yaw_rad
-            target = np.array([home[0], home[1], -cfg.takeoff.altitude_m])
-            # resumed after a hold in the air: on from the hold, not from the floor again
-            start = self._from() if previous is S.HOLD else home
-            self._move([target], cfg.takeoff.speed_m_s, start=start, yaw0_rad=yaw0)
+            start = self._from()
+            if previous is S.HOLD and home[2] - start[2] >= cfg.takeoff.liftoff_height_m:
+                # resumed after a hold in the air: on from the hold, not from the floor
+                self._climb(start)
+            else:
+                # on the floor: ramp the thrust until mocap sees the lift-off (no climb
+                # that relies on a hover thrust nobody has measured yet)
+                self._lifting = True
+                self._hold_at(home)
+                self._ground = GroundWatch(float(home[2]), GroundLimits(
+                    cfg.land.touchdown_height_m, cfg.land.touchdown_speed_m_s))
         elif state is S.GOTO_OBJECT:
             self._baseline_d_z.clear()
             self._move([np.array([obj_n, obj_e, -g.approach_altitude_m])], self._transit)
@@ -278,6 +296,19 @@ class Mission:
             self._ref = None
         elif state is S.ABORTED:
             self._ref = None  # the gripper keeps its state: never drop a carried object
+
+    def _climb(self, start: FloatArray) -> None:
+        """TAKEOFF's climb from ``start`` (3,) m NED: up to the take-off altitude above
+        the take-off point, a minimum-jerk leg whose top speed is ``takeoff.speed_m_s``
+        (a reference that starts at rest: the vehicle just off the floor is not made to
+        catch up with one already moving), then hold there."""
+        assert self._home_p_ned is not None
+        home, tk = self._home_p_ned, self.config.takeoff
+        target = np.array([home[0], home[1], -tk.altitude_m])
+        p0 = np.array([home[0], home[1], start[2]])
+        assert self._in is not None
+        yaw0 = self._in.yaw_rad if math.isfinite(self._in.yaw_rad) else self._yaw_rad
+        self._move([target], tk.speed_m_s / _MIN_JERK_PEAK, start=p0, yaw0_rad=yaw0)
 
     def _descend_to_ground(self, home: FloatArray) -> None:
         """LAND's reference: down at ``speed_m_s``, the last ``final_height_m`` at
@@ -516,12 +547,29 @@ class Mission:
             self._requests["arm"] = True
 
     def _takeoff(self, inp: MissionInputs) -> None:
+        if self._lifting:
+            self._lift_off(inp)
+            return
         nxt = {
             MissionKind.GRASP: S.GOTO_OBJECT,
             MissionKind.HOVER: S.HOVER,
             MissionKind.TRAJECTORY: S.GOTO_START,
         }[self.config.kind]
         self._moving_to(inp, nxt)
+
+    def _lift_off(self, inp: MissionInputs) -> None:
+        """The take-off's ramp: lift-off is the mocap height ``liftoff_height_m`` above
+        the take-off point; then the climb from where the vehicle is."""
+        tk = self.config.takeoff
+        ground = self._watch_ground(inp)
+        if math.isfinite(ground.height_m) and ground.height_m >= tk.liftoff_height_m:
+            self._lifting = False
+            self._lifted_off = True
+            self._climb(np.asarray(inp.p_ned, dtype=np.float64))
+        elif self._t_s - self._entered_t_s >= tk.liftoff_timeout_s:
+            self._lifting = False
+            self._raise(FailsafeReason.LIFTOFF_NOT_SEEN)
+            self._enter(S.DISARM)
 
     def _goto_object(self, inp: MissionInputs) -> None:
         g = self.config.grasp
@@ -646,7 +694,8 @@ class Mission:
         """The ground watch stepped with the position in use (mocap's while fresh)."""
         assert self._ground is not None
         self._ground.update(self._t_s, float(inp.p_ned[2]))
-        self.touchdown_speed_m_s = self._ground.touchdown_speed_m_s
+        if self._state is not S.TAKEOFF:
+            self.touchdown_speed_m_s = self._ground.touchdown_speed_m_s
         return self._ground
 
     def _land(self, inp: MissionInputs) -> None:
@@ -718,17 +767,23 @@ class Mission:
         s = self._state
         if s is S.ARMING or (s in (S.TOUCHDOWN, S.DISARM) and not self._handed_over):
             mode = CommandMode.IDLE
+        elif s is S.TAKEOFF and self._lifting:
+            mode = CommandMode.LIFTOFF
         elif s in _AIRBORNE or (s is S.FCU_LAND and inp.in_offboard):
             mode = CommandMode.TRACK
         else:
             mode = CommandMode.NONE
         # in HOLD the observer stays as it was in the interrupted state
         observer_on = self._resume in _OBSERVER_ON if s is S.HOLD else s in _OBSERVER_ON
-        if s in (S.TAKEOFF, S.LAND) and self._home_p_ned is not None:
+        if s in (S.TAKEOFF, S.LAND):
+            observer_on = not self._lifting  # TAKEOFF and LAND: by the height alone
+        if observer_on and self._home_p_ned is not None:
             # Off in ground contact and ground effect (paper: not used in take-off and
-            # landing); on above that, or an unknown payload would keep the vehicle low.
+            # landing), in any state: a vehicle pushed onto the floor in flight must not
+            # learn the floor's reaction as a disturbance; on above that, or an unknown
+            # payload would keep the vehicle low.
             height_m = float(self._home_p_ned[2] - inp.p_ned[2])
-            observer_on = height_m >= self.config.takeoff.observer_height_m
+            observer_on = not height_m < self.config.takeoff.observer_height_m
         return MissionOutput(
             t_s=self._t_s,
             state=s,
@@ -746,4 +801,6 @@ class Mission:
             waiting_for=self._waiting,
             done=s in _TERMINAL,
             idle_fraction=self._idle_fraction if s is S.TOUCHDOWN else 1.0,
+            liftoff_s=self._t_s - self._entered_t_s if mode is CommandMode.LIFTOFF else math.nan,
+            lifted_off=self._lifted_off,
         )

@@ -63,6 +63,7 @@ class FailsafeReason(enum.Enum):
     GRIPPER_LOST = "gripper link lost: grasp abandoned"
     GRIPPER_FAILED = "gripper command failed or unanswered: grasp abandoned"
     GRASP_NOT_CONFIRMED = "grasp not confirmed (pressure / added mass): grasp abandoned"
+    LIFTOFF_NOT_SEEN = "no lift-off at the take-off's highest thrust: disarming"
 
 
 class CommandMode(enum.Enum):
@@ -74,6 +75,9 @@ class CommandMode(enum.Enum):
     """A level attitude at the idle thrust: keeps the offboard stream alive on the ground."""
     TRACK = "run the controller on the reference"
     """Solve the controller on ``reference``; on a failed solve it gives its safe command."""
+    LIFTOFF = "level attitude, thrust ramping up until lift-off"
+    """A level attitude at a thrust rising with ``MissionOutput.liftoff_s`` (the take-off's
+    ramp, ``takeoff.liftoff_*``): the thrust that lifts the vehicle is found, not assumed."""
 
 
 # --- per step --------------------------------------------------------------------------
@@ -141,6 +145,8 @@ class MissionOutput:
     waiting_for: the preflight checks still failing (names), for the status line.
     idle_fraction: in IDLE, how far the thrust has come from the last tracked command's
     to idle (0..1; 1: at idle), for the ramp after ground contact.
+    liftoff_s: in LIFTOFF, the time since the thrust ramp began, s. lifted_off: the
+    mocap saw the lift-off at this step (the thrust now gives the hover thrust's estimate).
     """
 
     t_s: float
@@ -159,6 +165,8 @@ class MissionOutput:
     waiting_for: tuple[str, ...] = ()
     done: bool = False
     idle_fraction: float = 1.0
+    liftoff_s: float = math.nan
+    lifted_off: bool = False
 
     @property
     def status_text(self) -> str:

@@ -173,15 +173,27 @@ def idle_rows(columns: Columns) -> npt.NDArray[np.bool_]:
 
 def mission_observer_on(columns: Columns) -> npt.NDArray[np.bool_]:
     """The mission's observer_on per row (n,), from the logged ``observer_on`` (what was
-    applied). At lift-off the core restarts the observer and applies nothing on that tick
-    although the mission asked: the take-off row just before the first applied one is
-    reported on, so that the core restarts the observer on the same tick again."""
+    applied). Whenever the observer comes on (after the lift-off, after ground contact)
+    the core restarts it and applies nothing of it on that tick although the mission
+    asked: the row just before each first applied one is reported on, so that the core
+    restarts the observer on the same tick again."""
     on = np.asarray(columns["observer_on"], dtype=np.float64) > 0.5
-    states = columns["mission_state"]
-    takeoff = states == MissionState.TAKEOFF.name
     wanted = on.copy()
-    wanted[:-1] |= ~on[:-1] & on[1:] & takeoff[:-1]
+    wanted[:-1] |= ~on[:-1] & on[1:]
     return wanted
+
+
+def liftoff_rows(columns: Columns, idle: npt.NDArray[np.bool_]) -> FloatArray:
+    """The take-off ramp's time per row (n,), s: the core's level commands in TAKEOFF
+    (``idle_rows`` there) since the TAKEOFF run began; NaN elsewhere."""
+    t = np.asarray(columns["t_s"], dtype=np.float64)
+    out = np.full(len(t), math.nan)
+    states = columns["mission_state"]
+    for rows in state_runs(states):
+        if states[rows.start] == MissionState.TAKEOFF.name:
+            ramp = idle[rows]
+            out[rows] = np.where(ramp, t[rows] - t[rows.start], math.nan)
+    return out
 
 
 class LoggedMission(Mission):
@@ -199,18 +211,29 @@ class LoggedMission(Mission):
             self._references += [ref] * (rows.stop - rows.start)
         self._states = [MissionState[name] for name in columns["mission_state"]]
         self._idle = idle_rows(columns)
+        self._liftoff_s = liftoff_rows(columns, self._idle)
         self._observer_on = mission_observer_on(columns)
 
     def step(self, t_s: float, inputs: MissionInputs) -> MissionOutput:
         k = self.row
         pwm = float(self._columns["gripper_pwm_us"][k])
+        ramp_s = float(self._liftoff_s[k])
+        mode = CommandMode.IDLE if self._idle[k] else CommandMode.TRACK
+        if math.isfinite(ramp_s):
+            mode = CommandMode.LIFTOFF
+        # the first controller row after the take-off's ramp: the lift-off was seen
+        in_takeoff = self._states[k] is MissionState.TAKEOFF
+        lifted_off = (k > 0 and mode is CommandMode.TRACK and in_takeoff
+                      and math.isfinite(float(self._liftoff_s[k - 1])))  # fmt: skip
         return MissionOutput(
             t_s=float(self._columns["t_s"][k]),
             state=self._states[k],
             reference=self._references[k],
-            command_mode=CommandMode.IDLE if self._idle[k] else CommandMode.TRACK,
+            command_mode=mode,
             observer_on=bool(self._observer_on[k]),
             gripper_pwm_us=int(pwm) if math.isfinite(pwm) else 0,
+            liftoff_s=ramp_s,
+            lifted_off=lifted_off,
         )
 
 

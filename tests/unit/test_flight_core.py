@@ -13,10 +13,11 @@ import numpy as np
 import pytest
 
 from sav_offboard.config.control import ControlConfig, ControllerKind
-from sav_offboard.config.mission import MissionConfig
+from sav_offboard.config.mission import MissionConfig, MissionKind
 from sav_offboard.control.observer import Measurement
 from sav_offboard.control.types import CommandStatus
 from sav_offboard.core.flight import REQUEST_RETRY_S, FcuRequest, FlightCore, TickOutput
+from sav_offboard.core.hover import hover_disturbance_ned, liftoff_hover_thrust
 from sav_offboard.core.snapshot import TelemetrySnapshot
 from sav_offboard.frames import GRAVITY_M_S2
 from sav_offboard.mission.types import MissionState
@@ -24,6 +25,7 @@ from sav_offboard.mission.types import MissionState
 DT_S = 0.01
 HOVER = 0.4
 PID = ControlConfig(controller=ControllerKind.PID)
+LIFTED = np.array([0.0, 0.0, -0.03])  # 3 cm off the floor: past the take-off's lift-off
 
 
 class World:
@@ -108,6 +110,7 @@ def test_a_request_still_wanted_is_sent_again_once_a_second() -> None:
 def test_blind_tracking_commands_level_hover_thrust_and_logs_nothing() -> None:
     world = World(_core())
     world.until(MissionState.TAKEOFF)
+    world.tick(p_ned=LIFTED)  # off the floor: the climb is tracked
     out = world.tick(p_ned=None)
     assert out.command is not None
     assert out.command.status is CommandStatus.BAD_INPUT
@@ -119,6 +122,7 @@ def test_blind_tracking_commands_level_hover_thrust_and_logs_nothing() -> None:
 def test_controller_trouble_is_logged_once_per_episode(caplog: pytest.LogCaptureFixture) -> None:
     world = World(_core())
     world.until(MissionState.TAKEOFF)
+    world.tick(p_ned=LIFTED)
     caplog.set_level(logging.WARNING, logger="sav_offboard.core.flight")
     for _ in range(50):  # half a second blind: one line, not fifty
         world.tick(p_ned=None)
@@ -176,9 +180,12 @@ def test_the_observer_starts_afresh_at_its_first_switch_on_in_whichever_state() 
     while not switched_on_in and world.t_s < 30.0:
         world.tick(p_ned=aloft)
     assert switched_on_in and switched_on_in[0] is not MissionState.TAKEOFF
-    # reset at that tick: the snapshot's position, at rest, no disturbance
+    # reset at that tick: the snapshot's position, at rest, the disturbance in use (the
+    # hover thrust's error found at lift-off), not what it saw on the ground
     np.testing.assert_allclose(core.observer.state[:3], aloft)
-    np.testing.assert_allclose(core.observer.state[3:], 0.0)
+    np.testing.assert_allclose(core.observer.state[3:6], 0.0)
+    held = hover_disturbance_ned(core.liftoff_hover_norm, HOVER)
+    np.testing.assert_allclose(core.observer.state[6:], held)
 
 
 def test_late_ticks_and_missed_periods_are_counted() -> None:
@@ -269,3 +276,64 @@ def test_landing_holds_the_observers_estimate_near_the_ground_then_ramps_to_idle
     assert all(b <= a + 1e-12 for a, b in itertools.pairwise(thrusts))
     assert out.status.mission_state == "DISARM" and out.command is not None
     assert thrusts[-1] < 0.1 and out.command.thrust_norm == dompc.idle_thrust_norm
+
+
+def test_take_off_ramps_the_thrust_until_lift_off_and_climbs_on_the_thrust_it_found() -> None:
+    z = Measurement(p_ned=np.zeros(3), v_ned=np.zeros(3), a_frd=np.array([0.0, 0.0, -9.0]))
+    dompc = ControlConfig(controller=ControllerKind.DOMPC)
+    core = _core(dompc)
+    tk = core.mission.config.takeoff
+    world = World(core, measurement=z)
+    out = world.until(MissionState.TAKEOFF)
+    t0, thrusts = world.t_s - DT_S, []
+    while world.t_s - t0 < 1.5:  # on the floor: a level attitude, the thrust ramping up
+        assert out.command is not None and (out.command.roll_rad, out.command.pitch_rad) == (0, 0)
+        ramp = tk.liftoff_start + tk.liftoff_rate_s * (world.t_s - DT_S - t0)
+        assert out.command.thrust_norm == pytest.approx(ramp * HOVER)
+        thrusts.append(out.command.thrust_norm)
+        out = world.tick()
+    assert out.command is not None
+    thrusts.append(out.command.thrust_norm)  # the command before the lift-off is seen
+    assert thrusts == sorted(thrusts)
+    assert math.isnan(core.hover_estimate_norm)
+    out = world.tick(p_ned=LIFTED)  # mocap sees it 3 cm up
+    found = liftoff_hover_thrust(thrusts[-1], tk.liftoff_rate_s * HOVER, tk.liftoff_height_m)
+    assert core.liftoff_hover_norm == pytest.approx(found) and found < thrusts[-1]
+    # the climb: tracked, the hover thrust's error applied below the observer's height
+    assert out.record is not None and not out.record.observer_on
+    assert out.command is not None and out.command.solve_time_s > 0.0
+    held = hover_disturbance_ned(found, HOVER)
+    np.testing.assert_allclose(out.record.d_ned, held)
+    # clear of the ground the observer comes on from that disturbance
+    out = world.tick(p_ned=np.array([0.0, 0.0, -0.2]))
+    np.testing.assert_allclose(core.observer.state[6:], held)
+
+
+def test_in_ground_contact_in_flight_the_disturbance_is_held_and_not_learnt() -> None:
+    z = Measurement(p_ned=np.zeros(3), v_ned=np.zeros(3), a_frd=np.array([0.0, 0.0, -9.0]))
+    world = World(_core(ControlConfig(controller=ControllerKind.DOMPC), kind=MissionKind.HOVER),
+                  measurement=z)  # fmt: skip
+    world.until(MissionState.TAKEOFF)
+    up = np.array([0.0, 0.0, -1.0])
+    while world.t_s < 30.0:
+        out = world.tick(p_ned=up)
+        if out.status.mission_state == "HOVER":
+            break
+    for _ in range(100):
+        out = world.tick(p_ned=up)
+    assert out.record is not None and out.record.observer_on
+    learnt = out.record.d_ned.copy()
+    # pushed onto the floor in the hover: off, and what it knew is held
+    for _ in range(100):
+        out = world.tick(p_ned=np.zeros(3))
+        assert out.record is not None and not out.record.observer_on
+        assert np.array_equal(out.record.d_ned, learnt)
+    assert out.status.mission_state == "HOVER"
+    # back up: on again, from the disturbance held, not from the floor's reaction
+    world.tick(p_ned=up)
+    np.testing.assert_allclose(core_d_frd(world.core), learnt, atol=1e-9)
+
+
+def core_d_frd(core: FlightCore) -> np.ndarray:
+    """The observer's disturbance state (3,) m/s^2 (FRD: level here, so NED too)."""
+    return core.observer.state[6:9]

@@ -21,7 +21,13 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from sav_offboard.config.mission import GraspConfig, HoverConfig, MissionConfig, MissionKind
+from sav_offboard.config.mission import (
+    GraspConfig,
+    HoverConfig,
+    MissionConfig,
+    MissionKind,
+    TakeoffConfig,
+)
 from sav_offboard.mission.machine import Mission
 from sav_offboard.mission.types import (
     CommandMode,
@@ -35,6 +41,7 @@ S = MissionState
 F = FailsafeReason
 DT_S = 0.02
 GROUND_Z = -0.05  # the vehicle's origin stands 5 cm above the NED origin
+LIFTOFF_SPEED_M_S = 0.1  # off the floor once the take-off's thrust ramp lifts it
 SURFACE_Z = -0.6  # below this (NED z) over the object, the table's ground effect is felt
 
 
@@ -82,6 +89,7 @@ class World:
     land_detect_s: float | None = 1.0
     land_mode_on_ground: bool = False
     idle_on_floor_s: float = 0.0
+    hover_ratio: float = 1.0  # the true hover thrust over the configured one
 
     def inputs(self) -> MissionInputs:
         age = 0.01 if self.mocap_lost_at_s is None else self.t_s - self.mocap_lost_at_s + 0.01
@@ -127,6 +135,13 @@ class World:
             r = out.reference.sample(t_next)
             self.p_ned = r.p_ned + self.offset_ned
             self.v_ned = r.v_ned.copy()
+        elif out.command_mode is CommandMode.LIFTOFF:
+            # the take-off's ramp: off the floor once its thrust passes the true hover's
+            tk = TakeoffConfig()
+            ramp = min(tk.liftoff_start + tk.liftoff_rate_s * out.liftoff_s, tk.liftoff_max)
+            lifting = ramp >= self.hover_ratio
+            self.v_ned = np.array([0.0, 0.0, -LIFTOFF_SPEED_M_S if lifting else 0.0])
+            self.p_ned = self.p_ned + self.v_ned * DT_S
         elif self.fcu_landing and self.armed:
             self.v_ned = np.array([0.0, 0.0, 0.5])
             self.p_ned = self.p_ned + self.v_ned * DT_S
@@ -379,7 +394,9 @@ def test_mocap_loss_holds_then_resumes() -> None:
 
 
 def test_take_off_resumed_after_a_mocap_hold_climbs_on_from_the_hold() -> None:
-    lose = at_state(S.TAKEOFF, lambda w: setattr(w, "mocap_lost_at_s", w.t_s), 1.5)
+    # half-way up the climb (the ramp from 0.6 to 1.0 of the hover thrust takes 2.7 s,
+    # the climb's minimum-jerk leg at 0.16 m/s on average 5.8 s)
+    lose = at_state(S.TAKEOFF, lambda w: setattr(w, "mocap_lost_at_s", w.t_s), 6.0)
     back = at_state(S.HOLD, lambda w: setattr(w, "mocap_lost_at_s", None), 0.5)
     outs, _ = fly(HOVER, hooks=[lose, back])
     assert states(outs)[:6] == [S.PREFLIGHT, S.ARMING, S.TAKEOFF, S.HOLD, S.TAKEOFF, S.HOVER]
@@ -781,3 +798,55 @@ def test_an_fcu_that_lands_in_its_own_mode_gets_the_vehicle_on_the_ground() -> N
     assert all(o.command_mode is CommandMode.NONE for o in after)
     assert not world.armed
 
+
+
+# --- the take-off's lift-off and ground contact in flight ------------------------------
+
+
+@pytest.mark.parametrize("hover_ratio", [0.8, 1.2])
+def test_take_off_ramps_the_thrust_until_mocap_sees_the_lift_off(hover_ratio: float) -> None:
+    outs, world = fly(HOVER, World(hover_ratio=hover_ratio))
+    assert outs[-1].done and outs[-1].failsafe is None and not world.armed
+    takeoff = [o for o in outs if o.state is S.TAKEOFF]
+    modes = [o.command_mode for o in takeoff]
+    lifted = [i for i, o in enumerate(takeoff) if o.lifted_off]
+    assert len(lifted) == 1  # seen once
+    k = lifted[0]
+    assert set(modes[:k]) == {CommandMode.LIFTOFF} and set(modes[k:]) == {CommandMode.TRACK}
+    ramp_s = [o.liftoff_s for o in takeoff[:k]]
+    assert ramp_s == sorted(ramp_s) and ramp_s[0] == 0.0
+    tk = TakeoffConfig()
+    # seen within a few steps of the ramp passing the true hover thrust, not before
+    passed_s = (hover_ratio - tk.liftoff_start) / tk.liftoff_rate_s
+    assert passed_s < ramp_s[-1] < passed_s + 0.5
+    assert not any(o.observer_on for o in takeoff[:k])
+    # the climb starts where the vehicle is and never outruns takeoff.speed_m_s
+    climb = takeoff[k].reference
+    assert climb is not None
+    t0 = takeoff[k].t_s
+    assert climb.sample(t0).p_ned[2] == pytest.approx(GROUND_Z - 0.02, abs=LIFTOFF_SPEED_M_S * DT_S)
+    speeds = [abs(climb.sample(t0 + dt).v_ned[2]) for dt in np.arange(0.0, 6.0, 0.05)]
+    assert tk.speed_m_s * 0.99 < max(speeds) <= tk.speed_m_s + 1e-9
+
+
+def test_no_lift_off_at_the_highest_thrust_disarms_on_the_ground() -> None:
+    outs, world = fly(HOVER, World(hover_ratio=2.0))  # twice the configured weight
+    assert events(outs) == [FailsafeReason.LIFTOFF_NOT_SEEN]
+    assert states(outs)[-3:] == [S.TAKEOFF, S.DISARM, S.DONE] and not world.armed
+    assert all(o.command_mode is not CommandMode.TRACK for o in outs)
+    assert world.p_ned[2] == GROUND_Z
+
+
+def test_the_observer_is_off_while_the_vehicle_is_pushed_onto_the_floor_in_flight() -> None:
+    down = at_state(S.HOVER, lambda w: setattr(w, "offset_ned", np.array([0.0, 0.0, 2.0])), 2.0)
+    up = at_state(S.HOVER, lambda w: setattr(w, "offset_ned", np.zeros(3)), 4.0)
+    outs, world = fly(HOVER, hooks=[down, up])
+    assert outs[-1].done and not world.armed
+    hover = [o for o in outs if o.state is S.HOVER]
+    on = [o.observer_on for o in hover]
+    assert on[0] and on[-1]  # on in the air
+    t_off = [o.t_s for o in hover if not o.observer_on]
+    start = hover[0].t_s
+    # off from the push (2 s in) to the release (4 s in), to a step
+    assert t_off[0] == pytest.approx(start + 2.0, abs=2 * DT_S)
+    assert t_off[-1] == pytest.approx(start + 4.0, abs=2 * DT_S)

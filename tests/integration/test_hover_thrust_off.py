@@ -1,0 +1,48 @@
+"""Take-off and landing with the configured hover thrust 20 % off the truth, both ways.
+
+The SITL's ``hover-heavy`` (true hover command 0.60) and ``hover-light`` (0.40) keep the
+FCU's MPC_THR_HOVER / MOT_THST_HOVER, and so the daemon's hover thrust, at 0.50. Judged
+by the simulator's truth (``sitl-result.json``'s ``vehicle``): the take-off's fastest
+climb (a jump off the floor shows there) and the touchdown speed.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+TAKEOFF_CLIMB_MAX_M_S = 0.35
+TOUCHDOWN_MAX_M_S = 0.2
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
+@pytest.mark.parametrize("scenario", ["hover-heavy", "hover-light"])
+def test_take_off_and_landing_do_not_rely_on_the_configured_hover_thrust(
+    fly: Callable[..., dict[str, Any]], tmp_path: Path, scenario: str, autopilot: str
+) -> None:
+    result = tmp_path / "sitl-result.json"
+    env = {**os.environ, "SAV_SITL_RESULT_JSON": str(result)}
+    s = fly(scenario, "dompc", "--autopilot", autopilot, "--seed", "1", env=env)
+    assert s["_exit"] == 0, s["_output"]
+    assert s["final_state"] == "DONE" and s["failsafes"] == [], s["_output"][-3000:]
+    truth = json.loads(result.read_text())["vehicle"]
+    # lifted, to the hover altitude, without a jump
+    assert 0.95 < truth["max_height_m"] < 1.1
+    assert 0.2 < truth["takeoff_max_climb_m_s"] <= TAKEOFF_CLIMB_MAX_M_S, truth
+    # one landing, soft, and the daemon's own touchdown confirmed and disarmed at once
+    assert len(truth["touchdown_speeds_m_s"]) == 1, truth["touchdown_speeds_m_s"]
+    assert truth["touchdown_speeds_m_s"][0] <= TOUCHDOWN_MAX_M_S
+    assert s["landing"]["disarm"]["sent"] == s["landing"]["disarm"]["accepted"] == 1
+    assert s["landing"]["force_disarm"]["sent"] == 0
+    # the hover thrust it found at lift-off and learnt in flight, near the truth
+    true_hover = {"hover-heavy": 0.60, "hover-light": 0.40}[scenario]
+    hover = s["hover_thrust"]
+    assert hover["configured"] == 0.5
+    assert abs(hover["at_liftoff"] - true_hover) <= 0.05 * true_hover, hover
+    assert abs(hover["in_flight"] - true_hover) <= 0.03 * true_hover, hover
