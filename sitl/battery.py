@@ -99,6 +99,12 @@ class BatteryModel:
         self._remaining = max(0.0, self._remaining - used)
         self._voltage_v = self._terminal_v()
 
+    def set_remaining(self, remaining: float) -> None:
+        """The state of charge falls (or is set) to ``remaining`` (0..1) at once: a cell
+        failing, a pack that was never full. The voltage follows from the curve."""
+        self._remaining = min(1.0, max(0.0, remaining))
+        self._voltage_v = self._terminal_v()
+
     @property
     def voltage_v(self) -> float:
         """Terminal voltage now, V."""

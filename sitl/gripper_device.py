@@ -241,6 +241,11 @@ class GripperDevice:
         self._next_status_s = (math.floor(t0_s / self._period_s + 1e-9) + 1) * self._period_s
         self.dropped_bytes = 0
         self._closed = False
+        self.unplugged = False
+        """The controller's USB serial went away (``unplug``): the port is gone, the
+        pneumatics hold their last pressure."""
+        self.silent = False
+        """The controller hangs: it reads nothing and says nothing (its pneumatics go on)."""
 
     @property
     def model(self) -> GripperModel:
@@ -261,6 +266,12 @@ class GripperDevice:
         replies to whatever the client wrote. Never blocks."""
         if self._closed:
             return
+        if self.silent:
+            if t_s > self._t_s:
+                self._model.step(t_s - self._t_s)
+                self._t_s = t_s
+            self._next_status_s = max(self._next_status_s, t_s)
+            return
         out: list[str] = []
         while self._next_status_s <= t_s + 1e-9:
             self._model.step(self._next_status_s - self._t_s)
@@ -279,6 +290,12 @@ class GripperDevice:
             out.append("ERR syntax: line too long")
         if out:
             self._write(("\n".join(out) + "\n").encode("ascii"))
+
+    def unplug(self) -> None:
+        """The USB cable is pulled: the port closes under its client (which reads EOF or
+        EIO, as from a real tty whose device went away) and its path is gone."""
+        self.unplugged = True
+        self.close()
 
     def close(self) -> None:
         """Close both ends and remove the symlink."""

@@ -438,6 +438,12 @@ class Plant:
         """Voltage, current and remaining charge now."""
         return self._battery.state
 
+    def drop_battery(self, remaining: float) -> None:
+        """The pack's state of charge falls to ``remaining`` (0..1) now (a failing cell);
+        the voltage, and with it the rotors' thrust, follow."""
+        self._battery.set_remaining(remaining)
+        self._set_voltage_factor()
+
     @property
     def wind_ned_m_s(self) -> FloatArray:
         """Wind at the vehicle now (3,), m/s, NED."""

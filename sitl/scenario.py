@@ -27,6 +27,7 @@ import yaml
 
 from sav_offboard.frames import FloatArray
 from sitl.battery import BatteryParams
+from sitl.faults import BatteryDrop, FaultParams, LinkFault
 from sitl.gripper_device import GripperParams
 from sitl.mocap_model import MocapParams, MocapSpoof
 from sitl.objects import GripperBase, GripperGeometry, ObjectParams, ObjectShape, SloshParams
@@ -102,6 +103,9 @@ class Scenario:
     gripper: GripperParams
     gripper_geometry: GripperGeometry
     objects: tuple[ObjectParams, ...]
+    faults: FaultParams = field(default_factory=FaultParams)
+    """Faults of the FCU link, the gripper and the battery (sitl/faults.py); none unless
+    the scenario has a ``faults`` section."""
 
     def rng(self, component: str) -> np.random.Generator:
         """A generator for one component (e.g. "plant", "mocap", "imu", "gripper",
@@ -397,7 +401,7 @@ def _enum(cls: type[Any]) -> Callable[[Any], Any]:
 
 _TOP_KEYS = frozenset({
     "version", "description", "seed", "duration_s", "start", "vehicle", "env", "noise", "fcu",
-    "payload_events", "gripper", "objects",
+    "payload_events", "gripper", "objects", "faults",
 })
 
 
@@ -429,13 +433,15 @@ def _build(path: Path, data: dict[str, Any], origins: dict[str, Path]) -> Scenar
     names = [o.name for o in objects]
     if len(set(names)) != len(names):
         raise top.error("objects", f"object names must be unique: {names}")
+    fsec = top.section("faults")
+    faults = _faults(fsec) if fsec is not None else FaultParams()
     top.finish()
     return Scenario(
         name=path.stem, path=path, description=description, seed=seed, duration_s=duration_s,
         start_p_ned=_readonly(np.array(p0)), start_yaw_rad=yaw0, vehicle=vehicle, env=env,
         noise=noise,
         fcu=MappingProxyType(fcu), payload_events=events, gripper=gripper,
-        gripper_geometry=geometry, objects=objects,
+        gripper_geometry=geometry, objects=objects, faults=faults,
     )
 
 
@@ -557,6 +563,62 @@ def _dropouts(v: Any) -> tuple[tuple[float, float], ...]:
             raise ValueError(f"dropout window {w!r} must end after it starts")
         out.append((a, b))
     return tuple(out)
+
+
+def _link_faults(v: Any) -> tuple[LinkFault, ...]:
+    """[{window: [start_s, end_s], share: 0..1}, ...]."""
+    if v is None:
+        return ()
+    if not isinstance(v, list):
+        raise ValueError("expected a list of {window, share} items")
+    out = []
+    for item in v:
+        if not isinstance(item, dict) or set(item) != {"window", "share"}:
+            raise ValueError(f"link fault {item!r}: expected a mapping of window and share")
+        a, b = _vec(2, _nonneg)(item["window"])
+        out.append(LinkFault((a, b), _frac(item["share"])))
+    return tuple(out)
+
+
+def _battery_drops(v: Any) -> tuple[BatteryDrop, ...]:
+    """[{at_s: s, remaining: 0..1}, ...]."""
+    if v is None:
+        return ()
+    if not isinstance(v, list):
+        raise ValueError("expected a list of {at_s, remaining} items")
+    out = []
+    for item in v:
+        if not isinstance(item, dict) or set(item) != {"at_s", "remaining"}:
+            raise ValueError(f"battery drop {item!r}: expected a mapping of at_s and remaining")
+        out.append(BatteryDrop(_nonneg(item["at_s"]), _frac(item["remaining"])))
+    return tuple(out)
+
+
+def _faults(s: _Section) -> FaultParams:
+    link = s.section("fcu_link")
+    loss: tuple[LinkFault, ...] = ()
+    corrupt: tuple[LinkFault, ...] = ()
+    cut: tuple[tuple[float, float], ...] = ()
+    if link is not None:
+        loss = link.get("loss", _link_faults, ())
+        corrupt = link.get("corrupt", _link_faults, ())
+        cut = link.get("cut", _dropouts, ())
+        link.finish()
+    g = s.section("gripper")
+    unplugged = None
+    silent: tuple[tuple[float, float], ...] = ()
+    if g is not None:
+        unplugged = g.get("unplugged_s", _nonneg, None)
+        silent = g.get("silent", _dropouts, ())
+        g.finish()
+    b = s.section("battery")
+    drops: tuple[BatteryDrop, ...] = ()
+    if b is not None:
+        drops = b.get("drops", _battery_drops, ())
+        b.finish()
+    return s.build(FaultParams, link_loss=loss, link_corrupt=corrupt, link_cut=cut,
+                   gripper_unplugged_s=unplugged, gripper_silent=silent,
+                   battery_drops=drops)  # fmt: skip
 
 
 def _spoofs(v: Any) -> tuple[MocapSpoof, ...]:

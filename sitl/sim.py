@@ -71,6 +71,7 @@ from sitl.common.personality import (
     PersonalityError,
 )
 from sitl.common.signing import KEY_BYTES, KeyStore, ticks_at
+from sitl.faults import LinkFaults, gripper_silent
 from sitl.gripper_device import GripperDevice, GripperModel
 from sitl.links import SIGNATURE_REFUSED, Address, TcpClient, TcpLink, UdpLink, pack
 from sitl.mocap_model import MocapModel, MocapSample
@@ -85,6 +86,8 @@ log = logging.getLogger("sitl")
 PHYSICS_DT_S = 0.001
 CONTROL_EVERY_TICKS = 4
 SETPOINT_TYPES = frozenset({"SET_ATTITUDE_TARGET", "SET_POSITION_TARGET_LOCAL_NED"})
+FAULTED_LINKS = frozenset({"onboard", "tcp"})
+"""The companion's links, which a scenario's ``faults.fcu_link`` acts on (not the GCS's)."""
 LOCKSTEP_STALL_S = 1.0
 """Lock-step: with no step token for this long (wall clock), run on at real time, so that
 a client that stopped (a cut link, a crashed daemon) meets the FCU's own failsafes."""
@@ -245,6 +248,9 @@ class Simulator:
             self.gripper = GripperDevice(GripperModel(sc.gripper, sc.rng("gripper")),
                                          link_path=cfg.gripper_link,
                                          delivery_wait_s=0.005 if cfg.lockstep else 0.0)
+        self.faults = sc.faults
+        self.link_faults = LinkFaults(sc.faults, sc.rng("faults"))
+        self._battery_drops = sorted(sc.faults.battery_drops, key=lambda d: d.at_s)
         self.stats = SimStats()
         self.truth = TruthRecorder()
         self._k = 0
@@ -460,6 +466,7 @@ class Simulator:
         while not self._done():
             at_step = self.t_s >= self._horizon_s - 1e-9
             if at_step and self.gripper is not None:
+                self._gripper_faults(self.t_s)
                 # before this step's streams: a client that reads the pty when the streams
                 # have come sees the gripper's lines of this step on every run
                 self.gripper.poll(self.t_s)
@@ -485,6 +492,20 @@ class Simulator:
         self._tick_pre()
         self._tick_post()
 
+    def _gripper_faults(self, t_s: float) -> None:
+        """The gripper controller's faults at ``t_s`` (s): unplugged, hung."""
+        g = self.gripper
+        if g is None:
+            return
+        f = self.faults
+        if f.gripper_unplugged_s is not None and t_s >= f.gripper_unplugged_s and not g.unplugged:
+            log.info("t=%.3f gripper unplugged", t_s)
+            g.unplug()
+        silent = gripper_silent(f, t_s)
+        if silent != g.silent:
+            log.info("t=%.3f gripper %s", t_s, "hung" if silent else "answering again")
+            g.silent = silent
+
     def _tick_pre(self) -> None:
         """At sim time t: mocap samples released now, then the FCU's messages due now."""
         t = self._k * PHYSICS_DT_S
@@ -505,7 +526,9 @@ class Simulator:
             fcu = self.fcu
             # The plant has not moved since _tick_pre: this is the truth at t.
             p_ned, v_ned, q_ned_frd, w_frd = plant.state_floats
-            self.truth.observe(self._k * PHYSICS_DT_S, p_ned, v_ned)
+            terrain = plant.terrain
+            raised_m = terrain.floor_z_ned_m - terrain.z_ned_at(p_ned[0], p_ned[1])
+            self.truth.observe(self._k * PHYSICS_DT_S, p_ned, v_ned, raised_m)
             fcu.battery = plant.battery
             self._motor = fcu.control_step(
                 self._k * PHYSICS_DT_S, CONTROL_EVERY_TICKS * PHYSICS_DT_S,
@@ -524,7 +547,12 @@ class Simulator:
                 log.info("t=%.3f object %s: %s%s", t, event.name, event.outcome.value,
                          f" ({event.reason.value})" if event.reason is not None else "")
         if self.gripper is not None and not self.config.lockstep:
+            self._gripper_faults(t)
             self.gripper.poll(t)
+        while self._battery_drops and t + 1e-9 >= self._battery_drops[0].at_s:
+            drop = self._battery_drops.pop(0)
+            log.info("t=%.3f battery charge drops to %.0f %%", t, 100.0 * drop.remaining)
+            plant.drop_battery(drop.remaining)
         self.stats.ticks += 1
 
     def _log_changes(self) -> None:
@@ -552,7 +580,13 @@ class Simulator:
             if not link.has_peer:
                 continue
             try:
-                link.send(link.encode(msg))
+                data = link.encode(msg)
+                if link.name in FAULTED_LINKS and msg.get_type() != "TIMESYNC":
+                    faulted = self.link_faults.outbound(self.t_s, data)
+                    if faulted is None:
+                        continue
+                    data = faulted
+                link.send(data)
                 stats.messages_out += 1
             except OSError:
                 stats.send_errors += 1
@@ -806,7 +840,8 @@ class Simulator:
                 self.face.receive(idx, m, self.t_s)
             else:
                 self._deferred_timesync.append((idx, m))
-        else:
+        elif not (self._links[idx].name in FAULTED_LINKS and m.get_type() != "TIMESYNC"
+                  and self.link_faults.lose_inbound(self.t_s)):
             self.face.receive(idx, m, self.t_s)
         if m.get_type() in SETPOINT_TYPES:
             self._after_setpoint.add(idx)

@@ -2,9 +2,9 @@
 
 ``TruthRecorder.observe(t_s, p_ned, v_ned)`` at each control step (sim time, the plant's
 true position and velocity, NED m and m/s); ``summary()`` gives the touchdowns (the
-downward speed at each return to the floor), the extremes of the flight (height, distance
-from the start) and a track at ``track_hz`` for comparing with a flight log. Pure: no
-clock, fed plain floats.
+downward speed at each return to the floor, or to a surface it comes to rest on), the
+extremes of the flight (height, distance from the start) and a track at ``track_hz`` for
+comparing with a flight log. Pure: no clock, fed plain floats.
 """
 
 from __future__ import annotations
@@ -34,8 +34,10 @@ class TruthRecorder:
     _next_track_s: float = 0.0
 
     def observe(self, t_s: float, p_ned: tuple[float, float, float],
-                v_ned: tuple[float, float, float]) -> None:
-        """One sample at sim time ``t_s`` (s): true position (m) and velocity (m/s), NED."""
+                v_ned: tuple[float, float, float], raised_m: float = 0.0) -> None:
+        """One sample at sim time ``t_s`` (s): true position (m) and velocity (m/s), NED;
+        ``raised_m``: how far the surface under the vehicle is above the floor (a table),
+        m: a touchdown there is a touchdown too."""
         if self.start_ned_m is None:
             self.start_ned_m = (float(p_ned[0]), float(p_ned[1]), float(p_ned[2]))
         x0, y0, z0 = self.start_ned_m
@@ -43,16 +45,17 @@ class TruthRecorder:
         self.max_height_m = max(self.max_height_m, height_m)
         dist = math.sqrt((p_ned[0] - x0) ** 2 + (p_ned[1] - y0) ** 2 + height_m**2)
         self.max_distance_m = max(self.max_distance_m, dist)
-        if height_m > AIRBORNE_M:
+        clearance_m = height_m - raised_m
+        if clearance_m > AIRBORNE_M:
             self._airborne = True
         if self._airborne:
             # The touchdown's speed: the fastest descent in the last few cm, the floor's
             # contact having slowed it by the time the vehicle rests.
-            if height_m < AIRBORNE_M:
+            if clearance_m < AIRBORNE_M:
                 self._max_down_m_s = max(self._max_down_m_s, float(v_ned[2]))
             else:
                 self._max_down_m_s = 0.0
-            if height_m <= ON_FLOOR_M:
+            if clearance_m <= ON_FLOOR_M:
                 self.touchdown_speeds_m_s.append(round(self._max_down_m_s, 4))
                 self._airborne, self._max_down_m_s = False, 0.0
         if t_s + 1e-9 >= self._next_track_s:

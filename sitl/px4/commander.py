@@ -14,6 +14,11 @@ Behaviour follows a real PX4 (main, late 2024) seen from MAVLink:
   pilot could take over; offboard loss is not such a failsafe), falling back like PX4
   when the chosen mode cannot run (Position -> Altitude -> Stabilized -> Hold -> Return
   -> Land -> Terminate). The failsafe stays until the user changes mode or disarms.
+- The battery failsafe (PX4's battery module, ``Battery::determineWarning``, and
+  ``Failsafe::checkStateAndMode`` with ``fromBatteryWarningActParam``): the warning level
+  from the remaining charge (BAT_LOW_THR, BAT_CRIT_THR, BAT_EMERGEN_THR) only ever rises;
+  armed, a rise to critical runs COM_LOW_BAT_ACT (0 warn, 2 Land, 3 Return), a rise to
+  emergency lands unless it is 0; low only warns. Like offboard loss, not delayed.
 - Auto-disarm: COM_DISARM_LAND after landing, COM_DISARM_PRFLT after arming if the
   vehicle never took off. Disarming while not landed needs the force value 21196.
 """
@@ -49,6 +54,31 @@ class Reason(enum.Enum):
     DISARMED_LANDED = "Disarmed by landing"
     DISARMED_PREFLIGHT = "Disarmed by auto preflight disarming"
     DISARMED_FAILSAFE = "Disarmed by failsafe"
+    BATTERY_LOW = "Low battery level"
+    BATTERY_CRITICAL = "Critical battery level: failsafe"
+    BATTERY_EMERGENCY = "Emergency battery level: landing"
+    BATTERY_WARNING = "Critical battery level"
+
+
+class BatteryWarning(enum.IntEnum):
+    """PX4's battery_status warning levels (uORB battery_status.msg)."""
+
+    NONE = 0
+    LOW = 1
+    CRITICAL = 2
+    EMERGENCY = 3
+
+
+def battery_warning(remaining: float, params: ParamTable) -> BatteryWarning:
+    """The warning level of a pack with ``remaining`` (0..1) charge (PX4
+    ``Battery::determineWarning``: at or below each threshold)."""
+    if remaining <= params.get("BAT_EMERGEN_THR"):
+        return BatteryWarning.EMERGENCY
+    if remaining <= params.get("BAT_CRIT_THR"):
+        return BatteryWarning.CRITICAL
+    if remaining <= params.get("BAT_LOW_THR"):
+        return BatteryWarning.LOW
+    return BatteryWarning.NONE
 
 
 @dataclass(frozen=True)
@@ -104,6 +134,7 @@ class Commander:
         self._last_offboard_s: float | None = None
         self._landed_since_s: float | None = None
         self._was_landed = True
+        self.battery_warning = BatteryWarning.NONE
         self.notices: list[Notice] = []
 
     # -- inputs -------------------------------------------------------------------------
@@ -201,8 +232,14 @@ class Commander:
 
     # -- periodic -----------------------------------------------------------------------
 
-    def update(self, t_s: float, health: Health, landed: bool) -> None:
-        """Run failsafe checks and auto-disarm at ``t_s``."""
+    def update(self, t_s: float, health: Health, landed: bool,
+               battery_remaining: float = 1.0) -> None:
+        """Run failsafe checks and auto-disarm at ``t_s`` (``battery_remaining``: the
+        battery monitor's charge, 0..1)."""
+        warning = battery_warning(battery_remaining, self.params)
+        risen = warning > self.battery_warning
+        if risen:
+            self.battery_warning = warning  # PX4 latches the worst level seen
         if not self.armed:
             self._was_landed = True
             return
@@ -220,6 +257,8 @@ class Commander:
             self._enter_failsafe(t_s, health)
             if not self.armed:
                 return
+        if risen and not landed:
+            self._battery_failsafe(t_s, health, warning)
 
         if landed and self._landed_since_s is not None:
             if self.have_taken_off:
@@ -230,6 +269,25 @@ class Commander:
                 reason = Reason.DISARMED_PREFLIGHT
             if timeout > 0.0 and t_s - self._landed_since_s >= timeout:
                 self._disarm(reason)
+
+    def _battery_failsafe(self, t_s: float, health: Health, warning: BatteryWarning) -> None:
+        act = self.params.get_int("COM_LOW_BAT_ACT")
+        if warning is BatteryWarning.LOW or act == 0:
+            self._notice(Severity.WARNING, Reason.BATTERY_LOW if warning is BatteryWarning.LOW
+                         else Reason.BATTERY_WARNING)  # fmt: skip
+            return
+        nav = NavState.AUTO_RTL if warning is BatteryWarning.CRITICAL and act in (1, 3) \
+            else NavState.AUTO_LAND
+        if self.nav_state in (nav, NavState.AUTO_LAND):
+            return
+        self._notice(Severity.CRITICAL, Reason.BATTERY_CRITICAL if warning is
+                     BatteryWarning.CRITICAL else Reason.BATTERY_EMERGENCY)  # fmt: skip
+        chain = _FALLBACK_CHAIN[_FALLBACK_CHAIN.index(nav):]
+        for fallback in chain:
+            if self._can_run(fallback, t_s, health):
+                self.nav_state = self.user_nav_state = fallback
+                self.failsafe = True
+                return
 
     def _enter_failsafe(self, t_s: float, health: Health) -> None:
         action = _OBL_ACTIONS.get(self.params.get_int("COM_OBL_RC_ACT"), NavState.POSCTL)

@@ -276,7 +276,7 @@ class Px4Fcu:
             self.thrust_sp, est.v_ned, est.w_frd, climb_ctl, imu.accel_frd,
             self.pos_ctrl.vz_sp_ned,
         ))
-        cmdr.update(t_s, health, self._land_state.landed)
+        cmdr.update(t_s, health, self._land_state.landed, self.battery.remaining)
         nav = cmdr.nav_state
         if nav is not self._last_nav:
             self._enter(nav)

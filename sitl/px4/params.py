@@ -64,6 +64,9 @@ PX4_PARAMS: tuple[ParamDef, ...] = (
     ParamDef("BAT1_N_CELLS", I, 0, 1, 16),
     ParamDef("BAT1_V_CHARGED", F, 4.05, None, None, "V"),
     ParamDef("BAT1_V_EMPTY", F, 3.6, None, None, "V"),
+    ParamDef("BAT_CRIT_THR", F, 0.07, 0.05, 0.5),
+    ParamDef("BAT_EMERGEN_THR", F, 0.05, 0.03, 0.5),
+    ParamDef("BAT_LOW_THR", F, 0.15, 0.12, 0.5),
     # Control allocation
     ParamDef("CA_AIRFRAME", I, 0, 0, 14),
     ParamDef("CA_ROTOR_COUNT", I, 0, 0, 12),
@@ -75,6 +78,7 @@ PX4_PARAMS: tuple[ParamDef, ...] = (
     ParamDef("COM_DISARM_LAND", F, 2.0, -1.0, 20.0, "s"),
     ParamDef("COM_DISARM_PRFLT", F, 10.0, -1.0, 20.0, "s"),
     ParamDef("COM_FAIL_ACT_T", F, 5.0, 0.0, 25.0, "s"),
+    ParamDef("COM_LOW_BAT_ACT", I, 0, 0, 3),
     ParamDef("COM_OBL_RC_ACT", I, 0, 0, 7),
     ParamDef("COM_OF_LOSS_T", F, 1.0, 0.0, 60.0, "s"),
     ParamDef("COM_RC_IN_MODE", I, 3, 0, 4),

@@ -229,3 +229,32 @@ def test_close_removes_the_symlink(tmp_path: Path) -> None:
     dev.close()
     dev.close()
     assert not (tmp_path / "g").exists()
+
+
+def test_a_hung_controller_says_nothing_and_answers_again_after(
+    device: GripperDevice, port: serial.Serial
+) -> None:
+    sim(device, 0.0, 0.3)
+    port.reset_input_buffer()
+    device.silent = True
+    port.write(b"PWM 1600\n")
+    port.flush()
+    time.sleep(0.05)
+    sim(device, 0.3, 1.3)
+    time.sleep(0.05)
+    assert port.in_waiting == 0 and device.model.pwm_us == 800  # read nothing, said nothing
+    device.silent = False
+    send(device, port, b"STATUS\n", 1.31)
+    assert lines(port, 1)[0].startswith("P ")
+
+
+def test_unplugged_the_port_goes_away_under_its_client(
+    device: GripperDevice, port: serial.Serial
+) -> None:
+    device.unplug()
+    assert device.unplugged and not Path(device.path).exists()
+    device.poll(1.0)  # nothing to poll: no error
+    with pytest.raises(serial.SerialException):
+        port.write(b"STATUS\n")
+        port.flush()
+        port.read(1)

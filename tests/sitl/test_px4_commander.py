@@ -158,3 +158,29 @@ def test_preflight_auto_disarm_when_never_taking_off() -> None:
     c.update(14.0, READY, landed=True)
     assert not c.armed
     assert Reason.DISARMED_PREFLIGHT in reasons(c)
+
+
+def _flying_on_battery(params: ParamTable, remaining: float) -> Commander:
+    c = _flying_offboard(params)
+    c.drain_notices()
+    c.on_offboard_setpoint(6.0)
+    c.update(6.0, READY, landed=False, battery_remaining=remaining)
+    return c
+
+
+def test_battery_failsafe_lands_at_the_critical_level_as_com_low_bat_act_says() -> None:
+    params = ParamTable()
+    assert _flying_on_battery(params, 0.10).nav_state is NavState.OFFBOARD  # low: a warning
+    warned = _flying_on_battery(params, 0.06)  # PX4's default COM_LOW_BAT_ACT 0: warn only
+    assert warned.nav_state is NavState.OFFBOARD
+    assert reasons(warned) == [Reason.BATTERY_WARNING]
+    params.set("COM_LOW_BAT_ACT", 2)
+    landing = _flying_on_battery(params, 0.06)
+    assert landing.nav_state is NavState.AUTO_LAND and landing.failsafe
+    assert reasons(landing) == [Reason.BATTERY_CRITICAL]
+    # the level is latched: a recovering voltage does not take the failsafe back
+    landing.update(6.02, READY, landed=False, battery_remaining=0.5)
+    assert landing.nav_state is NavState.AUTO_LAND and landing.battery_warning == 2
+    params.set("COM_LOW_BAT_ACT", 3)  # return at critical (no position: it lands)...
+    assert _flying_on_battery(params, 0.06).nav_state is NavState.AUTO_RTL
+    assert _flying_on_battery(params, 0.04).nav_state is NavState.AUTO_LAND  # ...land at emergency
