@@ -414,6 +414,13 @@ class ControlConfig(Section):
     fifo_priority: int = 50
     """SCHED_FIFO priority of the control loop in real time, 1..99 (0: the normal class).
     Without the privilege (CAP_SYS_NICE) the loop runs at normal priority, with a warning."""
+    solver_fault_from_s: float | None = None
+    """A fault-injection hook for the fault campaign (null, the default: off): from this
+    loop time on (s; in lock-step the FCU's, sim time) for ``solver_fault_for_s`` every
+    controller call is taken as failed (SOLVER_FAILED, the safe level command), as if the
+    solver had failed. No real way makes the solver fail at a chosen time in flight."""
+    solver_fault_for_s: float = 1.0
+    """How long the injected solver failure lasts, s."""
     core: CoreConfig = field(default_factory=CoreConfig)
     """What the controller runs on (``control.vehicle``, ``.observer``, ``.nmpc``,
     ``.pid`` in the file, and ``mission.reference``)."""
@@ -424,6 +431,9 @@ class ControlConfig(Section):
         if self.cpu is not None:  # whether the machine has it is known where it runs
             c.that(self.cpu >= 0, "cpu", "must be a CPU number, >= 0 (null: any)")
         c.that(0 <= self.fifo_priority <= 99, "fifo_priority", "must be in [0, 99] (0: off)")
+        if self.solver_fault_from_s is not None:
+            c.that(self.solver_fault_from_s >= 0, "solver_fault_from_s", "must be >= 0 s")
+        c.that(self.solver_fault_for_s > 0, "solver_fault_for_s", "must be > 0 s")
 
     @property
     def dt_s(self) -> float:

@@ -11,7 +11,7 @@ fcu:
   autopilot: auto               # auto | px4 | ardupilot
   hover_thrust: from_fcu        # read MPC_THR_HOVER / MOT_THST_HOVER, or a number 0.05..0.95
   hover_thrust_fallback: 0.31
-  heartbeat_timeout_s: 1.5
+  heartbeat_timeout_s: 3.5       # three 1 Hz heartbeats missed: the FCU link is lost
   heartbeat_wait_s: 30.0        # start-up gives up without a heartbeat by then (exit 3)
   ekf_origin_deg_m: [22.3045, 114.1794, 10.0]   # lat, lon, alt of NED 0 (ArduPilot's EKF)
 

@@ -118,8 +118,11 @@ class FcuConfig(Section):
     MOT_THST_HOVER (ArduPilot) at start-up."""
     hover_thrust_fallback: float = 0.31
     """Used with ``from_fcu`` when the parameter cannot be read, normalised 0..1."""
-    heartbeat_timeout_s: float = 1.5
-    """No heartbeat for this long: the FCU link is lost, s."""
+    heartbeat_timeout_s: float = 3.5
+    """No heartbeat for this long: the FCU link is lost, s. Three heartbeats missed at the
+    FCU's 1 Hz (the MAVLink heartbeat protocol: on radio links 4 or 5 missed): one lost
+    datagram must not end a flight (at 1.5 s, 10 % of the link lost for 5 s did, 4 trials
+    in 5 of the fault campaign). A cut is caught sooner: nothing at all for 0.3 s."""
     heartbeat_wait_s: float = 30.0
     """How long start-up waits for the first heartbeat, and then for the flight controller
     to get ready, before the daemon gives up (exit 3), s."""

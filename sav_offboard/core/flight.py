@@ -353,6 +353,14 @@ class FlightCore:
             )  # fmt: skip
             return level, None
         cmd = self.controller.command(state, out.reference, out.t_s, d_ned)
+        fault_s = self._control.solver_fault_from_s
+        if fault_s is not None and 0.0 <= out.t_s - fault_s < self._control.solver_fault_for_s:
+            # the fault-injection hook (config control.solver_fault_from_s): what a failed
+            # solve gives (control.nmpc), the safe level command at hover thrust
+            cmd = AttitudeThrustCommand(
+                0.0, 0.0, yaw, self.hover_thrust_norm, GRAVITY_M_S2,
+                CommandStatus.SOLVER_FAILED, detail="injected (control.solver_fault_from_s)",
+            )  # fmt: skip
         self._tracked_thrust_norm = cmd.thrust_norm
         return cmd, out.reference.sample(out.t_s)
 

@@ -26,16 +26,20 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import yaml
+
 from sav_offboard import package_version
 from sav_offboard.config import parse_config
 from sav_offboard.daemon.driver import Daemon, DaemonOptions
 from sav_offboard.harness.missions import apply_overrides, sitl_config
 from sav_offboard.harness.simulator import (
+    FCU_LANDING_WAIT_S,
     GRIPPER_PTY,
     SITL_LOG,
     free_port,
     start_sitl,
     stop_sitl,
+    wait_fcu_disarmed,
     wait_for_path,
 )
 from sav_offboard.links.mavlink import LinkError
@@ -46,6 +50,10 @@ PORT_ATTEMPTS = 3
 """Flights started on new ports when a port picked as free was taken, before giving up."""
 SIM_START_TIMEOUT_S = 20.0
 """Wall-clock time the simulator has to open its links (create its gripper pty), s."""
+DAEMON_CONFIG = "daemon-config.yaml"
+"""The daemon's config, in the flight's working directory (beside the simulator's log)."""
+ABORTED = "ABORTED"
+"""The daemon's final state when it stopped commanding and left the vehicle to the FCU."""
 GCS_PORT = 14550
 """Where a real-time flight's ground-station link goes: QGroundControl's default port."""
 
@@ -114,6 +122,9 @@ async def _fly_once(flight: SitlFlight, status: Callable[[str], None] | None) ->
         data["log"]["dir"] = str(flight.log_dir)
     data = apply_overrides(data, flight.overrides)
     config = parse_config(data, f"<sitl {flight.scenario}>")
+    # the daemon's config, as a file: a daemon started again on this simulator (as
+    # systemd restarts one) runs with it (``sav-offboard --config``)
+    (workdir / DAEMON_CONFIG).write_text(yaml.safe_dump(data, sort_keys=False))
     options = DaemonOptions(fast=flight.fast, status=status, scenario=flight.scenario,
                             setup_timeout_s=config.fcu.heartbeat_wait_s)  # fmt: skip
     daemon = Daemon(config, options)
@@ -138,6 +149,12 @@ async def _fly_once(flight: SitlFlight, status: Callable[[str], None] | None) ->
                 raise PortTaken(f"the simulator's port was taken: {exc}") from exc
             raise RuntimeError(f"{exc}\n{log_text}") from exc
         summary = await run_daemon(daemon)
+        if summary.get("final_state") == ABORTED and flight.autopilot == "px4":
+            # the daemon stopped commanding with the vehicle perhaps in the air: let the
+            # simulator fly the FCU's failsafe to its end, as the vehicle would
+            landed = await wait_fcu_disarmed(ports["onboard"])
+            log.info("after the daemon: the FCU %s", "disarmed the vehicle" if landed
+                     else f"had not disarmed in {FCU_LANDING_WAIT_S:.0f} s")
     finally:
         stop_sitl(proc)
     return {"scenario": flight.scenario, **summary}

@@ -115,3 +115,35 @@ async def wait_for_path(path: Path, timeout_s: float, proc: subprocess.Popen[byt
         if time.monotonic() > deadline:
             raise RuntimeError(f"the simulator did not create {path} in {timeout_s:.0f} s")
         await asyncio.sleep(0.05)
+
+
+FCU_LANDING_WAIT_S = 60.0
+"""Wall-clock time a vehicle the daemon left armed has to be landed and disarmed by its
+flight controller's failsafe before the simulator is stopped, s."""
+
+
+def _watch_disarm(port: int, timeout_s: float) -> bool:
+    from pymavlink import mavutil
+
+    conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255)
+    try:
+        deadline = time.monotonic() + timeout_s
+        while (left := deadline - time.monotonic()) > 0:
+            hb = conn.recv_match(type="HEARTBEAT", blocking=True, timeout=min(left, 1.0))
+            if hb is None or hb.get_srcComponent() != 1:
+                continue
+            if not hb.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED:
+                return True
+        return False
+    finally:
+        conn.close()
+
+
+async def wait_fcu_disarmed(port: int, timeout_s: float = FCU_LANDING_WAIT_S) -> bool:
+    """Listen where the simulator sends the companion's MAVLink (UDP ``port`` on
+    127.0.0.1, the daemon's, once the daemon has let it go) until the flight controller's
+    heartbeat says disarmed: a daemon that stopped with the vehicle in the air leaves it to
+    the FCU's failsafe, and the simulator's truth must see how that ends. Whether it
+    disarmed within ``timeout_s`` (wall, s). A lock-step simulator whose client went quiet
+    runs on in real time (``sitl.sim``)."""
+    return await asyncio.to_thread(_watch_disarm, port, timeout_s)
