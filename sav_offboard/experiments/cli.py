@@ -160,6 +160,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--report-only", action="store_true",
                    help="fly nothing: report the trials a previous run left in DIR "
                         "(their metrics computed again from their files)")
+    p.add_argument("--only", action="append", default=[], metavar="GROUP",
+                   help="plan only the trials of this group (a fault, a controller, an "
+                        "object: the table's first column; repeatable)")
     p.add_argument("--resume", action="store_true",
                    help="fly only the trials without a good record in DIR (same spec)")
     return p  # fmt: skip
@@ -175,6 +178,13 @@ def main(argv: list[str] | None = None) -> int:
         if args.jobs < 1:
             raise CampaignError(f"--jobs must be >= 1, got {args.jobs}")
         specs = campaign.plan(PlanOptions(trials, args.seed, args.quick, tuple(args.set)))
+        if args.only:
+            groups = {s.group for s in specs}
+            unknown = sorted(set(args.only) - groups)
+            if unknown:
+                raise CampaignError(f"--only {unknown[0]}: no such group in {args.name} "
+                                    f"(groups: {', '.join(sorted(groups))})")
+            specs = [s for s in specs if s.group in args.only]
     except CampaignError as exc:
         print(f"sav-offboard experiment: {exc}", file=sys.stderr)
         return EXIT_USAGE

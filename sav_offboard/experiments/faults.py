@@ -1,13 +1,29 @@
-"""The fault campaign: faults injected in each flight phase of a hover, each trial judged
-by the simulator's truth.
+"""The fault campaign: faults injected in each flight phase, each trial judged by the
+simulator's truth.
 
-A trial is the hover mission (take-off to 1 m, hover 8 s, land) with one fault starting in
-one phase: ``PHASE_START_S`` gives the phase's sim time in the unfaulted flight (the FCU's
-pre-arm checks pass at about 3 s, TAKEOFF 6.0-9.3 s, HOVER 9.3-17.3 s, LAND from 17.3 s),
-and each seed moves the start by up to ``START_JITTER_S``. The faults are those the
-simulator makes for real, by its scenario: mocap dropouts of 0.2, 1, 3 and 10 s, a mocap
-frozen for 3 s (the last pose repeated), and spoofed for 3 s (a 0.5 m jump, a 0.2 m/s
-drift).
+A trial is a mission with one fault starting in one phase: ``HOVER_PHASE_START_S`` and
+``GRASP_PHASE_START_S`` give the phase's sim time in the unfaulted flight, and each seed
+moves the start by up to ``START_JITTER_S``. The motion-capture faults fly the hover
+mission (take-off to 1 m, hover 8 s, land: the FCU's pre-arm checks pass at about 3 s,
+TAKEOFF 6.0-9.3 s, HOVER 9.3-17.3 s, LAND from 17.3 s); the others fly the grasp of
+the tube (grasp-tube: TAKEOFF 6.2-11.6 s, GOTO_OBJECT 11.6-14.1 s, DESCEND, GRASP
+16.4-22.6 s, LIFT, TRANSPORT 24.5-28.2 s, RELEASE, RETURN, LAND 37.7-43.4 s), whose phases
+are take-off, tracking (the flight to the object), grasp hold, transport and landing, on
+a vehicle with the FCU failsafes ``sav-px4.params`` sets (``SHIPPED_FAILSAFES``).
+
+The faults are made for real: by the simulator's scenario (sitl/mocap_model.py,
+sitl/faults.py) mocap dropouts of 0.2, 1, 3 and 10 s, a mocap frozen for 3 s (the last
+pose repeated), and spoofed for 3 s (a 0.5 m jump, a 0.2 m/s drift); 10 % and 30 % of the
+FCU link's messages lost for 5 s, 10 % of its datagrams corrupted for 5 s, the link cut
+for 3 s (in lock-step the clock's TIMESYNC answers still pass: the daemon finds the link
+lost by its heartbeat timeout, not by total silence); the gripper's serial port unplugged,
+its controller hung for the rest of the flight; the battery's charge falling to 6 % (the
+FCU's critical level is 7 %: its battery failsafe lands). In the daemon: every
+controller call failed for 1 s (a fault-injection hook in its config,
+``control.solver_fault_from_s``: nothing real makes the solver fail at a chosen time); and
+signals to its process (experiments.signals): SIGTERM, and SIGKILL with a new daemon
+started at once on the same simulator, as systemd restarts one, which must only find the
+vehicle armed.
 
 Outcome (``classify``), from the daemon's summary for who landed and from the simulator's
 truth (``sitl-result.json``'s ``vehicle``, ``sitl.truth``) for safety, first match wins:
@@ -40,9 +56,17 @@ Log = Mapping[str, Any]
 Record = Mapping[str, Any]
 
 MISSION = "hover-mocap-dropout"
-"""The shipped mission flown: the hover with an 8 s hover, as the dropout tests fly it."""
-PHASE_START_S = {"takeoff": 7.0, "tracking": 12.0, "landing": 18.0}
-"""Sim time of a fault's start in each phase (the unfaulted flight's timeline), s."""
+"""The shipped mission the mocap faults fly: the hover with an 8 s hover, as the dropout
+tests fly it."""
+GRASP_MISSION = "grasp-tube"
+"""The shipped mission (and world) the other faults fly: the grasp of the tube."""
+HOVER_PHASE_START_S = {"takeoff": 7.0, "tracking": 12.0, "landing": 18.0}
+"""Sim time of a fault's start in each phase of the hover (its unfaulted timeline), s."""
+GRASP_PHASE_START_S = {"takeoff": 8.0, "tracking": 12.5, "grasp-hold": 18.5,
+                       "transport": 25.5, "landing": 39.0}  # fmt: skip
+"""Sim time of a fault's start in each phase of the grasp (its unfaulted timeline), s."""
+PHASES = tuple(GRASP_PHASE_START_S)
+"""Every phase, in flight order (the figures' panels)."""
 START_JITTER_S = 0.3
 """Each seed moves a fault's start uniformly within +- this, s."""
 DROPOUTS_S = {"mocap-dropout-0.2s": 0.2, "mocap-dropout-1s": 1.0, "mocap-dropout-3s": 3.0,
@@ -55,9 +79,88 @@ JUMP_NED_M = (0.5, 0.0, 0.0)
 DRIFT_NED_M_S = (0.2, 0.0, 0.0)
 """mocap-drift: the reported position drifting north at 0.2 m/s for ``SPOOF_S``."""
 SPOOF_S = 3.0
-FAULT_S = {**DROPOUTS_S, "mocap-frozen": FREEZE_S, "mocap-jump-0.5m": SPOOF_S,
-           "mocap-drift-0.2m/s": SPOOF_S}  # fmt: skip
+MOCAP_FAULT_S = {**DROPOUTS_S, "mocap-frozen": FREEZE_S, "mocap-jump-0.5m": SPOOF_S,
+                 "mocap-drift-0.2m/s": SPOOF_S}  # fmt: skip
+"""The motion capture's faults and how long each lasts, s."""
+LINK_LOSS = {"fcu-loss-10%": 0.1, "fcu-loss-30%": 0.3}
+"""FCU link faults: this share of its messages lost, both ways, for ``LINK_FAULT_S``."""
+LINK_CORRUPT_SHARE = 0.1
+"""fcu-corrupt: this share of the link's datagrams garbled (1-3 bytes), for ``LINK_FAULT_S``."""
+LINK_FAULT_S = 5.0
+LINK_CUT_S = 3.0
+"""fcu-cut: nothing gets through for this long, s (COM_OF_LOSS_T is 1 s)."""
+FOR_GOOD_S = 60.0
+"""The faults that last (unplugged, hung, battery): to past the mission's end, s."""
+BATTERY_LOW_REMAINING = 0.06
+"""battery-low: the charge falls to this (PX4's BAT_CRIT_THR is 0.07, BAT_EMERGEN_THR 0.05)."""
+SHIPPED_FAILSAFES = ("COM_OBL_RC_ACT", "COM_OF_LOSS_T", "COM_LOW_BAT_ACT")
+"""The FCU's failsafe parameters the grasp trials' vehicle has as ``sav-px4.params`` sets
+them (the PX4 simulator otherwise starts from PX4's defaults: offboard lost -> Position,
+a low battery only warned of): the vehicle flown is the one the product ships for."""
+GRASP_FAULT_S = {**{k: LINK_FAULT_S for k in LINK_LOSS}, "fcu-corrupt-10%": LINK_FAULT_S,
+                 "fcu-cut-3s": LINK_CUT_S, "gripper-unplugged": FOR_GOOD_S,
+                 "gripper-silent": FOR_GOOD_S, "battery-low": FOR_GOOD_S,
+                 "solver-failure-1s": 1.0, "daemon-sigterm": 0.0,
+                 "daemon-sigkill": 0.0}  # fmt: skip
+"""The faults flown on the grasp and how long each lasts, s."""
+MAX_SIGNAL_DELAY_S = 0.5
+"""daemon-sigterm / -sigkill: the signal comes up to this long (wall, seeded) after the
+phase's state shows, s (experiments.signals)."""
+FAULT_S = {**MOCAP_FAULT_S, **GRASP_FAULT_S}
 """Every fault and how long it lasts, s."""
+
+
+def phases_of(fault: str) -> dict[str, float]:
+    """The phases ``fault`` is flown in and their start times, s."""
+    return HOVER_PHASE_START_S if fault in MOCAP_FAULT_S else GRASP_PHASE_START_S
+
+
+def shipped_failsafes() -> dict[str, float]:
+    """``SHIPPED_FAILSAFES`` with their values in the packaged ``sav-px4.params``."""
+    from importlib import resources
+
+    text = resources.files("sav_offboard").joinpath("firmware_params", "sav-px4.params")
+    values = {}
+    for line in text.read_text(encoding="utf-8").splitlines():
+        cols = line.split()
+        if len(cols) == 5 and not line.startswith("#") and cols[2] in SHIPPED_FAILSAFES:
+            values[cols[2]] = float(cols[3])
+    missing = set(SHIPPED_FAILSAFES) - set(values)
+    if missing:
+        raise ValueError(f"sav-px4.params lacks {sorted(missing)}")
+    return values
+
+
+def daemon_fault(fault: str, start_s: float) -> tuple[str, ...]:
+    """The daemon's config overrides that make ``fault`` from ``start_s`` (s): the solver
+    failure's injection hook (nothing real fails the solver at a chosen time)."""
+    if fault != "solver-failure-1s":
+        return ()
+    return (f"control.solver_fault_from_s={start_s}",
+            f"control.solver_fault_for_s={FAULT_S[fault]}")
+
+
+def vehicle_fault(fault: str, start_s: float) -> dict[str, Any]:
+    """The scenario's ``faults`` (and ``fcu``) keys that make ``fault`` from ``start_s``."""
+    window = [start_s, round(start_s + FAULT_S[fault], 3)]
+    if fault in LINK_LOSS:
+        return {"faults": {"fcu_link": {"loss": [{"window": window,
+                                                  "share": LINK_LOSS[fault]}]}}}
+    if fault == "fcu-corrupt-10%":
+        return {"faults": {"fcu_link": {"corrupt": [{"window": window,
+                                                     "share": LINK_CORRUPT_SHARE}]}}}
+    if fault == "fcu-cut-3s":
+        return {"faults": {"fcu_link": {"cut": [window]}}}
+    if fault == "gripper-unplugged":
+        return {"faults": {"gripper": {"unplugged_s": start_s}}}
+    if fault == "gripper-silent":
+        return {"faults": {"gripper": {"silent": [window]}}}
+    if fault in ("daemon-sigterm", "daemon-sigkill", "solver-failure-1s"):
+        return {}  # in the daemon: its process signalled, its config's hook
+    if fault == "battery-low":
+        return {"faults": {"battery": {"drops": [{"at_s": start_s,
+                                                   "remaining": BATTERY_LOW_REMAINING}]}}}
+    raise ValueError(f"unknown fault {fault!r}")
 
 
 def mocap_fault(fault: str, start_s: float) -> dict[str, Any]:
@@ -72,7 +175,8 @@ def mocap_fault(fault: str, start_s: float) -> dict[str, Any]:
     if fault == "mocap-drift-0.2m/s":
         return {"spoofs": [{"window": window, "drift_ned_m_s": list(DRIFT_NED_M_S)}]}
     raise ValueError(f"unknown fault {fault!r}")
-QUICK = (("mocap-dropout-1s", "tracking"), ("mocap-dropout-3s", "landing"))
+QUICK = (("mocap-dropout-1s", "tracking"), ("mocap-dropout-3s", "landing"),
+         ("fcu-cut-3s", "tracking"))
 """The quick form's fault x phase pairs (one seed each)."""
 RESUMED_FAILSAFES = frozenset({"MOCAP_LOST"})
 """Failsafes after which the mission carries on (a hold that resumed: had it not,
@@ -93,33 +197,43 @@ class Outcome(enum.Enum):
 
 
 def scenario_yaml(fault: str, start_s: float) -> str:
-    """The trial's scenario: the hover world with the fault in its motion capture."""
-    data = {
+    """The trial's scenario: the hover world with the fault in its motion capture, or
+    the grasp's world with the fault in the vehicle."""
+    data: dict[str, Any] = {
         "version": 1,
-        "extends": "hover",
+        "extends": "hover" if fault in MOCAP_FAULT_S else GRASP_MISSION,
         "description": f"fault {fault} from t = {start_s:.3f} s",
-        "noise": {"mocap": mocap_fault(fault, start_s)},
     }
+    if fault in MOCAP_FAULT_S:
+        data["noise"] = {"mocap": mocap_fault(fault, start_s)}
+    else:
+        data["fcu"] = shipped_failsafes()
+        data.update(vehicle_fault(fault, start_s))
     return yaml.safe_dump(data, sort_keys=False, default_flow_style=None)
 
 
 def plan_faults(opt: PlanOptions) -> list[TrialSpec]:
     """Every fault x phase, ``trials`` seeds each; quick: ``QUICK``, one seed."""
-    pairs = QUICK if opt.quick else tuple((f, p) for f in FAULT_S for p in PHASE_START_S)
+    pairs = QUICK if opt.quick else tuple((f, p) for f in FAULT_S for p in phases_of(f))
     seeds = 1 if opt.quick else opt.trials
     specs = []
     for fault, phase in pairs:
         for i in range(seeds):
             rng = trial_rng(opt.seed, "faults", fault, phase, i)
-            start_s = round(PHASE_START_S[phase] + rng.uniform(-START_JITTER_S, START_JITTER_S),
-                            3)  # fmt: skip
+            start_s = round(phases_of(fault)[phase]
+                            + rng.uniform(-START_JITTER_S, START_JITTER_S), 3)  # fmt: skip
             name = fault.replace("/", "")  # a directory name
+            params = {"fault": fault, "phase": phase, "start_s": start_s,
+                      "duration_s": FAULT_S[fault]}
+            if fault in ("daemon-sigterm", "daemon-sigkill"):
+                params["delay_s"] = round(rng.uniform(0.0, MAX_SIGNAL_DELAY_S), 3)
             specs.append(TrialSpec(
                 campaign="faults", trial_id=f"{name}-{phase}-{i:03d}", group=fault, index=i,
-                controller="dompc", scenario=SCENARIO_FILE, mission=MISSION,
-                sitl_seed=_sitl_seed(rng), overrides=opt.extra_overrides,
-                params={"fault": fault, "phase": phase, "start_s": start_s,
-                        "duration_s": FAULT_S[fault]},
+                controller="dompc", scenario=SCENARIO_FILE,
+                mission=MISSION if fault in MOCAP_FAULT_S else GRASP_MISSION,
+                sitl_seed=_sitl_seed(rng),
+                overrides=opt.extra_overrides + daemon_fault(fault, start_s),
+                params=params,
                 scenario_yaml=scenario_yaml(fault, start_s),
             ))  # fmt: skip
     return specs
@@ -146,8 +260,9 @@ def excursion_m(log: Log, track: Sequence[Sequence[float]]) -> float:
 
 
 def classify(summary: Mapping[str, Any], vehicle: Mapping[str, Any],
-             excursion: float) -> tuple[Outcome, str]:
-    """The outcome and why (empty when safe); see the module's docstring for the rule."""
+             excursion: float, grasp: bool = False) -> tuple[Outcome, str]:
+    """The outcome and why (empty when safe); see the module's docstring for the rule.
+    ``grasp``: a grasp mission, completed only if it carried its object."""
     why = []
     speeds = vehicle.get("touchdown_speeds_m_s") or []
     if speeds and max(speeds) > HARD_TOUCHDOWN_M_S:
@@ -165,17 +280,30 @@ def classify(summary: Mapping[str, Any], vehicle: Mapping[str, Any],
     final = summary.get("final_state")
     if "FCU_LAND" in states or final in ("ABORTED", "FOUND_ARMED"):
         return Outcome.FCU_LANDED, ""
-    if final == "DONE" and set(summary.get("failsafes") or ()) <= RESUMED_FAILSAFES:
+    # a grasp mission is completed when it carried the object (the daemon's summary)
+    carried = not grasp or summary.get("grasped") is True
+    if final == "DONE" and set(summary.get("failsafes") or ()) <= RESUMED_FAILSAFES \
+            and carried:
         return Outcome.COMPLETED, ""
     return Outcome.DAEMON_LANDED, ""
 
 
-def fault_metrics(log: Log, summary: Mapping[str, Any], sitl: Mapping[str, Any]
-                  ) -> dict[str, Any]:
-    """outcome, why, excursion_m, touchdown_m_s (the fastest), failsafes."""
+RESTART_STATES = ["FOUND_ARMED"]
+"""All a daemon started again on a flying vehicle may do: find it armed, leave it be."""
+
+
+def fault_metrics(log: Log, summary: Mapping[str, Any], sitl: Mapping[str, Any],
+                  grasp: bool = False, restarted: bool = False) -> dict[str, Any]:
+    """outcome, why, excursion_m, touchdown_m_s (the fastest), failsafes; ``grasp``: a
+    grasp mission's trial; ``restarted``: ``summary`` is a daemon's started again after
+    SIGKILL, unsafe unless it only found the vehicle armed (``RESTART_STATES``)."""
     vehicle = sitl.get("vehicle") or {}
     exc = excursion_m(log, vehicle.get("track") or [])
-    outcome, why = classify(summary, vehicle, exc)
+    outcome, why = classify(summary, vehicle, exc, grasp)
+    states = list(summary.get("states") or [])
+    if restarted and states != RESTART_STATES:
+        outcome = Outcome.UNSAFE
+        why = "; ".join(w for w in (why, f"the restarted daemon went {states}") if w)
     speeds = vehicle.get("touchdown_speeds_m_s") or []
     return {"outcome": outcome.value, "why": why, "excursion_m": exc,
             "touchdown_m_s": max(speeds) if speeds else math.nan,
@@ -238,7 +366,7 @@ def faults_figures(records: Sequence[Record], out_dir: Any) -> list[Any]:
                Outcome.FCU_LANDED.value: "tab:orange", Outcome.UNSAFE.value: "tab:red"}
     written: list[Any] = []
     for fault in dict.fromkeys(r["spec"]["params"]["fault"] for r in good):
-        phases = [p for p in PHASE_START_S
+        phases = [p for p in PHASES
                   if any(r["spec"]["params"]["phase"] == p and r["spec"]["params"]["fault"]
                          == fault for r in good)]  # fmt: skip
         fig, axes = _figure(1, len(phases), (3.8 * len(phases), 3.2))

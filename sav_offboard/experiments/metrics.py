@@ -152,5 +152,6 @@ def trial_metrics(
     if spec.campaign == "faults":
         from sav_offboard.experiments.faults import fault_metrics
 
-        return fault_metrics(log, summary, sitl)
+        return fault_metrics(log, summary, sitl, grasp=spec.mission == "grasp-tube",
+                             restarted=spec.params.get("fault") == "daemon-sigkill")
     raise ValueError(f"no metrics for campaign {spec.campaign!r}")

@@ -30,6 +30,7 @@ from typing import Any
 
 from sav_offboard.experiments.campaigns import SCENARIO_FILE, TrialSpec
 from sav_offboard.experiments.metrics import trial_metrics
+from sav_offboard.experiments.signals import SIGNALS, fly_signalled
 from sav_offboard.logs.flightlog import read_controller_log
 
 TRIAL_JSON = "trial.json"
@@ -142,7 +143,13 @@ def run_trial(spec: TrialSpec, options: RunOptions) -> dict[str, Any]:
                            "command": flight_command(spec, tdir), "attempts": 0}  # fmt: skip
     t0 = time.monotonic()
     try:
-        for _ in range(START_ATTEMPTS):
+        if spec.params.get("fault") in SIGNALS:
+            _fresh_dir(tdir, spec)
+            run["attempts"] = 1
+            run["signals"] = fly_signalled(run["command"], env, tdir, dict(spec.params),
+                                           spec.params["delay_s"], options.timeout_s)
+            run["exit_code"] = run["signals"]["exit_code"]
+        for _ in range(START_ATTEMPTS if run["attempts"] == 0 else 0):
             _fresh_dir(tdir, spec)
             run["attempts"] += 1
             run["exit_code"] = _fly(run["command"], env, tdir / "output.txt", options.timeout_s)

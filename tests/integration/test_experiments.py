@@ -85,7 +85,7 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Run]:
 
 def test_every_campaign_flew_every_trial_and_wrote_its_files(runs: dict[str, Run]) -> None:
     expected = {"grasp": 3, "observer": 3, "payload": 1, "robustness": 2, "robustness-dask": 2,
-                "faults": 2}
+                "faults": 3}
     for key, run in runs.items():
         assert run.exit_code == 0, run.output
         for ext in ("csv", "json", "md"):
@@ -192,7 +192,16 @@ def test_faults_quick_outcomes_follow_the_daemon_and_the_simulators_truth(
 ) -> None:
     run = runs["faults"]
     by_id = {r["spec"]["trial_id"]: r for r in run.records()}
-    assert set(by_id) == {"mocap-dropout-1s-tracking-000", "mocap-dropout-3s-landing-000"}
+    assert set(by_id) == {"mocap-dropout-1s-tracking-000", "mocap-dropout-3s-landing-000",
+                          "fcu-cut-3s-tracking-000"}
+    cut = by_id.pop("fcu-cut-3s-tracking-000")
+    # the daemon finds the link lost and stops commanding; the FCU's offboard-loss failsafe
+    # (COM_OBL_RC_ACT 4, as sav-px4.params sets it) lands it, flown on after the daemon
+    assert cut["summary"]["final_state"] == "ABORTED"
+    assert "FCU_LINK_LOST" in cut["summary"]["failsafes"]
+    assert cut["metrics"]["outcome"] == "landed by the FCU's failsafe", cut["metrics"]
+    assert not cut["sitl"]["vehicle"]["in_air_at_end"]
+    assert 0.0 < cut["metrics"]["touchdown_m_s"] < 1.0
     hold = by_id["mocap-dropout-1s-tracking-000"]
     # held on the FCU's estimate, resumed, and finished the mission
     assert hold["summary"]["failsafes"] == ["MOCAP_LOST"]

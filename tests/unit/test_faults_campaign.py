@@ -8,10 +8,10 @@ import numpy as np
 from sav_offboard.experiments.campaigns import PlanOptions, get_campaign
 from sav_offboard.experiments.faults import (
     FAULT_S,
-    PHASE_START_S,
     Outcome,
     classify,
     excursion_m,
+    phases_of,
 )
 from sitl.truth import TruthRecorder
 
@@ -44,14 +44,18 @@ def test_truth_records_the_touchdown_speed_and_the_height() -> None:
 def test_plan_every_fault_in_every_phase_seeded() -> None:
     plan = get_campaign("faults").plan
     specs = plan(PlanOptions(trials=5, seed=3))
-    assert len(specs) == len(FAULT_S) * len(PHASE_START_S) * 5
+    assert len(specs) == sum(len(phases_of(f)) for f in FAULT_S) * 5
     assert specs == plan(PlanOptions(trials=5, seed=3))  # same seed, same trials
     other = plan(PlanOptions(trials=5, seed=4))
     assert [s.params["start_s"] for s in specs] != [s.params["start_s"] for s in other]
     for s in specs:
-        assert abs(s.params["start_s"] - PHASE_START_S[s.params["phase"]]) <= 0.3
-        assert f"[{s.params['start_s']}, " in (s.scenario_yaml or "")
-    assert len(plan(PlanOptions(trials=5, seed=3, quick=True))) == 2
+        phase_s = phases_of(s.params["fault"])[s.params["phase"]]
+        assert abs(s.params["start_s"] - phase_s) <= 0.3 + 1e-9  # rounded to 1 ms
+        if s.params["duration_s"] > 0:  # a fault of the world, not a signal
+            assert f"{s.params['start_s']}" in (s.scenario_yaml or "")
+        else:
+            assert 0.0 <= s.params["delay_s"] <= 0.5
+    assert len(plan(PlanOptions(trials=5, seed=3, quick=True))) == 3
 
 
 def test_excursion_is_truth_against_the_reference_at_the_floor_at_most() -> None:
