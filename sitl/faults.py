@@ -11,8 +11,8 @@ controller, the battery. A scenario's optional ``faults`` section:
         unplugged_s: 14.0            # the controller's USB serial goes away for good
         silent: [[14.0, 86400.0]]    # the controller hangs: reads nothing, says nothing
       battery:
-        drops: [{at_s: 14.0, remaining: 0.06}]  # the pack's charge falls to this (a cell
-                                                # failing): the FCU's battery failsafe
+        drops: [{at_s: 14.0, remaining: 0.06}]  # the pack's charge falls to this at once
+                                                # (a cell failing), or over ``over_s``
 
 A lock-step simulator's clock (the client's step tokens and the TIMESYNC requests and
 answers that say a step is complete) is the simulation's time base, not the link's
@@ -45,14 +45,28 @@ class LinkFault:
 
 @dataclass(frozen=True)
 class BatteryDrop:
-    """At ``at_s`` (s) the pack's state of charge falls to ``remaining`` (0..1)."""
+    """From ``at_s`` (s) the pack's state of charge falls to ``remaining`` (0..1): at once
+    (``over_s`` 0: a cell failing), or linearly over ``over_s`` (s: a pack running out)."""
 
     at_s: float
     remaining: float
+    over_s: float = 0.0
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.remaining <= 1.0:
             raise ValueError(f"battery drop remaining must be in [0, 1], got {self.remaining}")
+        if self.over_s < 0.0:
+            raise ValueError(f"battery drop over_s must be >= 0, got {self.over_s}")
+
+    def charge_at(self, t_s: float, start: float) -> float | None:
+        """The charge the drop sets at ``t_s`` (s) from ``start`` (the charge at
+        ``at_s``), or None before it."""
+        if t_s < self.at_s:
+            return None
+        if self.over_s <= 0.0 or t_s >= self.at_s + self.over_s:
+            return self.remaining
+        f = (t_s - self.at_s) / self.over_s
+        return start + f * (self.remaining - start)
 
 
 @dataclass(frozen=True)

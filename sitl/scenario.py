@@ -581,16 +581,19 @@ def _link_faults(v: Any) -> tuple[LinkFault, ...]:
 
 
 def _battery_drops(v: Any) -> tuple[BatteryDrop, ...]:
-    """[{at_s: s, remaining: 0..1}, ...]."""
+    """[{at_s: s, remaining: 0..1, over_s: s (optional)}, ...]."""
     if v is None:
         return ()
     if not isinstance(v, list):
         raise ValueError("expected a list of {at_s, remaining} items")
     out = []
     for item in v:
-        if not isinstance(item, dict) or set(item) != {"at_s", "remaining"}:
-            raise ValueError(f"battery drop {item!r}: expected a mapping of at_s and remaining")
-        out.append(BatteryDrop(_nonneg(item["at_s"]), _frac(item["remaining"])))
+        if not isinstance(item, dict) or not {"at_s", "remaining"} <= set(item) \
+                or not set(item) <= {"at_s", "remaining", "over_s"}:
+            raise ValueError(f"battery drop {item!r}: expected a mapping of at_s, remaining "
+                             "and optionally over_s")
+        out.append(BatteryDrop(_nonneg(item["at_s"]), _frac(item["remaining"]),
+                               _nonneg(item.get("over_s", 0.0))))
     return tuple(out)
 
 

@@ -251,6 +251,8 @@ class Simulator:
         self.faults = sc.faults
         self.link_faults = LinkFaults(sc.faults, sc.rng("faults"))
         self._battery_drops = sorted(sc.faults.battery_drops, key=lambda d: d.at_s)
+        self._battery_drop_from: float | None = None
+        """The charge when the drop under way began (None: none under way)."""
         self.stats = SimStats()
         self.truth = TruthRecorder()
         self._k = 0
@@ -506,6 +508,20 @@ class Simulator:
             log.info("t=%.3f gripper %s", t_s, "hung" if silent else "answering again")
             g.silent = silent
 
+    def _battery_drop(self, t_s: float) -> None:
+        """The battery drop under way at ``t_s`` (s): the charge it sets now."""
+        drop = self._battery_drops[0]
+        if self._battery_drop_from is None:
+            self._battery_drop_from = self.plant.battery.remaining
+            log.info("t=%.3f battery charge drops to %.0f %% over %.1f s", t_s,
+                     100.0 * drop.remaining, drop.over_s)
+        charge = drop.charge_at(t_s, self._battery_drop_from)
+        if charge is not None and charge < self.plant.battery.remaining:
+            self.plant.drop_battery(charge)
+        if t_s + 1e-9 >= drop.at_s + drop.over_s:
+            self._battery_drops.pop(0)
+            self._battery_drop_from = None
+
     def _tick_pre(self) -> None:
         """At sim time t: mocap samples released now, then the FCU's messages due now."""
         t = self._k * PHYSICS_DT_S
@@ -549,10 +565,8 @@ class Simulator:
         if self.gripper is not None and not self.config.lockstep:
             self._gripper_faults(t)
             self.gripper.poll(t)
-        while self._battery_drops and t + 1e-9 >= self._battery_drops[0].at_s:
-            drop = self._battery_drops.pop(0)
-            log.info("t=%.3f battery charge drops to %.0f %%", t, 100.0 * drop.remaining)
-            plant.drop_battery(drop.remaining)
+        if self._battery_drops and t + 1e-9 >= self._battery_drops[0].at_s:
+            self._battery_drop(t)
         self.stats.ticks += 1
 
     def _log_changes(self) -> None:

@@ -18,8 +18,8 @@ FCU link's messages lost for 5 s, 10 % of its datagrams corrupted for 5 s, the l
 for 3 s (in lock-step the clock's TIMESYNC answers still pass: the daemon finds the link
 lost by its heartbeat timeout, not by total silence); the gripper's serial port unplugged,
 its controller hung for the rest of the flight; the battery's charge falling to 6 % (the
-FCU's critical level is 7 %: its battery failsafe lands). In the daemon: every
-controller call failed for 1 s (a fault-injection hook in its config,
+FCU's critical level is 7 %: its battery failsafe lands), at once or run down over 5 s.
+In the daemon: every controller call failed for 1 s (a fault-injection hook in its config,
 ``control.solver_fault_from_s``: nothing real makes the solver fail at a chosen time); and
 signals to its process (experiments.signals): SIGTERM, and SIGKILL with a new daemon
 started at once on the same simulator, as systemd restarts one, which must only find the
@@ -92,7 +92,10 @@ LINK_CUT_S = 3.0
 FOR_GOOD_S = 60.0
 """The faults that last (unplugged, hung, battery): to past the mission's end, s."""
 BATTERY_LOW_REMAINING = 0.06
-"""battery-low: the charge falls to this (PX4's BAT_CRIT_THR is 0.07, BAT_EMERGEN_THR 0.05)."""
+"""battery-low: the charge falls to this (PX4's BAT_CRIT_THR is 0.07, BAT_EMERGEN_THR 0.05)
+at once (a cell failing: the voltage, and the rotors' thrust, fall with it); battery-drain:
+it runs down to it over ``DRAIN_S``, reaching the critical level at the phase's start."""
+DRAIN_S = 5.0
 SHIPPED_FAILSAFES = ("COM_OBL_RC_ACT", "COM_OF_LOSS_T", "COM_LOW_BAT_ACT")
 """The FCU's failsafe parameters the grasp trials' vehicle has as ``sav-px4.params`` sets
 them (the PX4 simulator otherwise starts from PX4's defaults: offboard lost -> Position,
@@ -100,6 +103,7 @@ a low battery only warned of): the vehicle flown is the one the product ships fo
 GRASP_FAULT_S = {**{k: LINK_FAULT_S for k in LINK_LOSS}, "fcu-corrupt-10%": LINK_FAULT_S,
                  "fcu-cut-3s": LINK_CUT_S, "gripper-unplugged": FOR_GOOD_S,
                  "gripper-silent": FOR_GOOD_S, "battery-low": FOR_GOOD_S,
+                 "battery-drain": FOR_GOOD_S,
                  "solver-failure-1s": 1.0, "daemon-sigterm": 0.0,
                  "daemon-sigkill": 0.0}  # fmt: skip
 """The faults flown on the grasp and how long each lasts, s."""
@@ -157,6 +161,10 @@ def vehicle_fault(fault: str, start_s: float) -> dict[str, Any]:
         return {"faults": {"gripper": {"silent": [window]}}}
     if fault in ("daemon-sigterm", "daemon-sigkill", "solver-failure-1s"):
         return {}  # in the daemon: its process signalled, its config's hook
+    if fault == "battery-drain":
+        return {"faults": {"battery": {"drops": [{
+            "at_s": round(max(0.0, start_s - DRAIN_S), 3), "remaining": BATTERY_LOW_REMAINING,
+            "over_s": DRAIN_S}]}}}
     if fault == "battery-low":
         return {"faults": {"battery": {"drops": [{"at_s": start_s,
                                                    "remaining": BATTERY_LOW_REMAINING}]}}}

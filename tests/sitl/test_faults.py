@@ -74,3 +74,15 @@ def test_scenario_faults_section(tmp_path: Path) -> None:
                     "  fcu_link: {loss: [{window: [1, 2], share: 1.5}]}\n")
     with pytest.raises(ScenarioError, match=r"faults\.fcu_link\.loss"):
         load_scenario(path)
+
+
+def test_a_battery_drop_at_once_or_run_down_linearly() -> None:
+    from sitl.faults import BatteryDrop
+
+    step, ramp = BatteryDrop(2.0, 0.06), BatteryDrop(2.0, 0.06, over_s=5.0)
+    assert step.charge_at(1.9, 0.9) is None and step.charge_at(2.0, 0.9) == 0.06
+    assert ramp.charge_at(2.0, 0.96) == 0.96
+    assert abs(ramp.charge_at(4.5, 0.96) - 0.51) < 1e-12  # type: ignore[operator]
+    assert ramp.charge_at(7.0, 0.96) == 0.06
+    with pytest.raises(ValueError, match="over_s"):
+        BatteryDrop(2.0, 0.06, over_s=-1.0)
