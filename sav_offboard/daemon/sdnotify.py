@@ -59,6 +59,10 @@ class Notifier:
             if self._sock is None or address != self._address:
                 self.close()
                 self._sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM | socket.SOCK_CLOEXEC)
+                # Never wait: a datagram socket whose reader has fallen behind blocks the
+                # sender once its queue is full, and the sender is the flight loop (seen
+                # with a reader that stopped reading: the lock-step loop hung in sendto).
+                self._sock.setblocking(False)
                 self._address = address
             self._sock.sendto(message.encode(), address)
         except OSError:

@@ -103,21 +103,22 @@ def fly_signalled(cmd: list[str], env: dict[str, str], tdir: Path, params: dict[
                                 env={**env, "NOTIFY_SOCKET": name},
                                 start_new_session=True)  # fmt: skip
         try:
-            while proc.poll() is None and not done["signalled"]:
+            # read the notifications to the end, as systemd does (a reader that stops
+            # leaves the daemon's datagrams nowhere to go)
+            while proc.poll() is None:
                 if time.monotonic() > deadline:
                     raise subprocess.TimeoutExpired(cmd, timeout_s)
                 try:
                     texts = _statuses(sock.recv(4096))
                 except TimeoutError:
                     continue
-                if any(t.startswith(state) for t in texts):
+                if not done["signalled"] and any(t.startswith(state) for t in texts):
                     time.sleep(delay_s)
                     done["status"] = texts[-1]
                     with contextlib.suppress(ProcessLookupError):
                         os.kill(proc.pid, sig)
                     done["signalled"] = True
-            left = max(1.0, deadline - time.monotonic())
-            done["exit_code"] = proc.wait(timeout=left)
+            done["exit_code"] = proc.wait()
             if sig is signal.SIGKILL and done["signalled"]:
                 restart = subprocess.run(_restart_command(tdir), stdout=out,
                                          stderr=subprocess.STDOUT, env=env,

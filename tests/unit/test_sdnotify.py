@@ -99,3 +99,12 @@ def test_unsupported_scheme_is_disabled() -> None:
 def test_watchdog_interval(env: dict[str, str], expected: float | None) -> None:
     assert watchdog_interval_s(env) == expected
     assert Notifier(env).watchdog_interval_s() == expected
+
+
+def test_a_reader_that_stopped_reading_never_blocks_the_sender(
+    path_socket: tuple[socket.socket, str],
+) -> None:
+    _, path = path_socket  # bound, never read: its queue fills
+    n = Notifier({"NOTIFY_SOCKET": path})
+    sent = sum(n.notify(f"STATUS=landing {k}") for k in range(2000))  # returns, every time
+    assert 0 < sent < 2000 and n.failures == 2000 - sent
