@@ -385,10 +385,13 @@ def faults_figures(records: Sequence[Record], out_dir: Any) -> list[Any]:
                     continue
                 track = np.asarray(r.get("sitl", {}).get("vehicle", {}).get("track") or [],
                                    dtype=float)  # fmt: skip
+                end_s = p["start_s"] + p["duration_s"]
                 if track.size:
                     ax.plot(track[:, 0], track[0, 3] - track[:, 3], lw=1,
                             color=colours[r["metrics"]["outcome"]])
-                ax.axvspan(p["start_s"], p["start_s"] + p["duration_s"], color="0.85", lw=0)
+                    end_s = min(end_s, float(track[-1, 0]))  # a lasting fault: to the end
+                # a signal is an instant: a line at its phase's nominal start
+                ax.axvspan(p["start_s"], max(end_s, p["start_s"] + 0.1), color="0.85", lw=0)
             ax.set_title(f"{fault}, {phase}", fontsize=9)
             ax.set_xlabel("sim time (s)")
             ax.set_ylabel("true height (m)")

@@ -149,6 +149,10 @@ def run_trial(spec: TrialSpec, options: RunOptions) -> dict[str, Any]:
             run["signals"] = fly_signalled(run["command"], env, tdir, dict(spec.params),
                                            spec.params["delay_s"], options.timeout_s)
             run["exit_code"] = run["signals"]["exit_code"]
+            if not run["signals"]["signalled"]:
+                # the fault was never injected: not a trial of it
+                raise RuntimeError(f"not injected: the {spec.params['phase']} phase's state "
+                                   "never showed, the flight ended unsignalled")
         for _ in range(START_ATTEMPTS if run["attempts"] == 0 else 0):
             _fresh_dir(tdir, spec)
             run["attempts"] += 1
