@@ -53,6 +53,8 @@ _TRACKING_STATES = frozenset(
     {MissionState.HOVER, MissionState.TRAJECTORY, MissionState.GOTO_OBJECT,
      MissionState.TRANSPORT, MissionState.RETURN, MissionState.GOTO_START}
 )  # fmt: skip
+_ON_THE_FLOOR = frozenset({MissionState.PREFLIGHT, MissionState.ARMING})
+"""Before the take-off: no hover thrust measured on this flight."""
 REQUEST_RETRY_S = 1.0
 """A request the mission still wants is sent again after this long, s."""
 
@@ -212,7 +214,9 @@ class FlightCore:
         t1_ns = self._timer()
         out = self.mission.step(now_s, self._mission_inputs(snap, est))
         t2_ns = self._timer()
-        if not snap.armed:
+        if out.state in _ON_THE_FLOOR or out.command_mode is CommandMode.LIFTOFF:
+            # nothing measured yet on this flight (the mission's state, not the FCU's
+            # armed flag: a replayed flight has no such flag)
             self._held_d_ned = None
             self.hover_estimate_norm = math.nan
         if out.lifted_off:
