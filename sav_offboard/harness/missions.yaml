@@ -75,3 +75,7 @@ hover-heavy:
 hover-light:
   control: {observer: *sitl_observer}
   mission: {kind: hover, hover: {duration_s: 8.0}}
+# A heavier vehicle than configured, in wind: the take-off must lift it.
+hover-330g-wind:
+  control: {observer: *sitl_observer}
+  mission: {kind: hover, hover: {duration_s: 8.0}}

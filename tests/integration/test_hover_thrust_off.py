@@ -46,3 +46,24 @@ def test_take_off_and_landing_do_not_rely_on_the_configured_hover_thrust(
     assert hover["configured"] == 0.5
     assert abs(hover["at_liftoff"] - true_hover) <= 0.05 * true_hover, hover
     assert abs(hover["in_flight"] - true_hover) <= 0.03 * true_hover, hover
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
+def test_take_off_lifts_a_vehicle_330_g_heavier_than_configured_in_wind(
+    fly: Callable[..., dict[str, Any]], tmp_path: Path, autopilot: str
+) -> None:
+    """Trusting the configured hover thrust it rose 6.5 cm at most and landed again
+    (TARGET_NOT_REACHED) on both autopilots."""
+    result = tmp_path / "sitl-result.json"
+    env = {**os.environ, "SAV_SITL_RESULT_JSON": str(result)}
+    s = fly("hover-330g-wind", "dompc", "--autopilot", autopilot, "--seed", "1", env=env)
+    assert s["_exit"] == 0, s["_output"]
+    assert s["final_state"] == "DONE" and s["failsafes"] == [], s["_output"][-3000:]
+    assert "HOVER" in s["states"] and max(s["rmse_m"].values()) < 0.02
+    truth = json.loads(result.read_text())["vehicle"]
+    assert 0.95 < truth["max_height_m"] < 1.1
+    assert truth["takeoff_max_climb_m_s"] <= TAKEOFF_CLIMB_MAX_M_S, truth
+    assert len(truth["touchdown_speeds_m_s"]) == 1
+    assert truth["touchdown_speeds_m_s"][0] <= TOUCHDOWN_MAX_M_S
+    assert s["hover_thrust"]["at_liftoff"] > 0.6  # about 0.65
