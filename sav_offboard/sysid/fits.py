@@ -151,7 +151,12 @@ def fit_attitude_lag(angle_rad: FloatArray, cmd_rad: FloatArray, mask: np.ndarra
     axis; b a constant bias of the attitude estimate) for each dead time d of up to
     max_dead_time_s, keeping the best; tau = -dt / ln(1 - a), s (the exact discrete form
     of the first-order lag). With max_dead_time_s 0 it is the NMPC's model exactly (a
-    lag with no dead time), whose tau then stands for both."""
+    lag with no dead time), whose tau then stands for both. Both series are smoothed
+    first with the same moving average (SMOOTH_S): a linear filter applied to both sides
+    keeps the lag's equation, and takes the noise of an attitude measured by mocap out
+    of the one-step differences (unsmoothed, it halves tau's estimate)."""
+    angle_rad, cmd_rad = smooth(angle_rad, dt_s), smooth(cmd_rad, dt_s)
+    mask = _edges_out(mask, dt_s)
     n = len(angle_rad)
     best: tuple[float, int, LinearFit] | None = None
     for d in range(round(max_dead_time_s / dt_s) + 1):
