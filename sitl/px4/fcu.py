@@ -268,8 +268,12 @@ class Px4Fcu:
         self.t_s = t_s
         imu = self.sensors.sample_imu(t_s, specific_force_frd, w_frd)
         est = self.estimator
+        # The velocity noise seen on a real PX4 at rest: on the floor with the land
+        # detector saying landed (its state of the step before), not a grasp's fingertips
+        # touching an object in flight, which is contact too.
+        resting = on_ground and self._land_state.landed
         est.update(t_s, dt_s, p_ned, v_ned, q_ned_frd, imu, self.sensors.gyro_bias_frd,
-                   on_ground)
+                   resting)
         health = self.health()
         if self.home is None and health.local_position_valid:
             self._set_home()
