@@ -22,6 +22,29 @@ SIGNATURE_REFUSED = "Invalid signature"
 TCP_BUFFER_MAX = 1 << 22
 """Bytes a TCP client may leave unread before the oldest are dropped."""
 
+MAX_DATAGRAM_BYTES = 8192
+"""The most held bytes a UDP link sends in one datagram (whole frames only; a lock-step
+step's messages are well under it)."""
+
+
+def frames_in_datagrams(frames: list[bytes], limit: int = MAX_DATAGRAM_BYTES) -> list[bytes]:
+    """Whole frames joined, in order, into as few datagrams of at most ``limit`` bytes as
+    will do (a frame longer than that alone). ArduPilot's UDP ports send this way: as many
+    whole MAVLink frames as the datagram holds (AP_HAL/utility/packetise.cpp,
+    ``mavlink_packetise``)."""
+    out: list[bytes] = []
+    chunk: list[bytes] = []
+    size = 0
+    for frame in frames:
+        if chunk and size + len(frame) > limit:
+            out.append(b"".join(chunk))
+            chunk, size = [], 0
+        chunk.append(frame)
+        size += len(frame)
+    if chunk:
+        out.append(b"".join(chunk))
+    return out
+
 
 def pack(enc: mavlink.MAVLink, msg: Message) -> bytes:
     """``msg`` framed by encoder ``enc`` (its ids and sequence), which then counts it;
@@ -47,6 +70,9 @@ class UdpLink:
         self.enc = mavlink.MAVLink(None, srcSystem=ids[0], srcComponent=ids[1])
         self.dec = mavlink.MAVLink(None)
         self.dec.robust_parsing = True
+        self.holding = False
+        """Sends are kept (``held``) until ``release``: a lock-step step goes out whole."""
+        self.held: list[bytes] = []
 
     def decode(self, data: bytes) -> tuple[list[Message], bool]:
         """Messages in one datagram and whether the datagram was clean."""
@@ -76,9 +102,22 @@ class UdpLink:
         return self.peer is not None
 
     def send(self, data: bytes) -> None:
-        """Send one datagram to the peer (OSError passes through)."""
-        if self.peer is not None:
+        """Send one datagram to the peer, or hold it (OSError passes through)."""
+        if self.holding:
+            self.held.append(data)
+        elif self.peer is not None:
             self.sock.sendto(data, self.peer)
+
+    def release(self) -> int:
+        """Send what is held in as few datagrams as will do (``frames_in_datagrams``);
+        returns how many were sent. OSError passes through (what was held is gone)."""
+        held, self.held = self.held, []
+        if not held or self.peer is None:
+            return 0
+        datagrams = frames_in_datagrams(held)
+        for data in datagrams:
+            self.sock.sendto(data, self.peer)
+        return len(datagrams)
 
 
 class TcpClient:
@@ -112,6 +151,8 @@ class TcpLink:
         self.sock = sock
         self.enc = mavlink.MAVLink(None, srcSystem=ids[0], srcComponent=ids[1])
         self.clients: list[TcpClient] = []
+        self.holding = False
+        """Sends are queued but not written until ``release``: one write per step."""
 
     def encode(self, msg: Message) -> bytes:
         return pack(self.enc, msg)
@@ -128,10 +169,18 @@ class TcpLink:
             c.out += data
             if len(c.out) > TCP_BUFFER_MAX:
                 del c.out[: len(c.out) - TCP_BUFFER_MAX]
+        if not self.holding:
+            self.release()
+
+    def release(self) -> int:
+        """Write what each client has queued (as much as its socket takes); returns 0
+        (a stream has no datagrams to count)."""
+        for c in list(self.clients):
             try:
                 c.flush()
             except OSError:
                 self.drop(c)
+        return 0
 
     def drop(self, client: TcpClient) -> None:
         """Forget a client (it left or its socket failed)."""

@@ -27,7 +27,10 @@ Time modes:
   client that ticks on the answers, one with each setpoint or alone, reads every step
   whole; one that follows a setpoint rides with its step and is not a second token. The
   sim's thread keeps to one CPU, so that loopback delivers its sends in their order
-  across sockets as well.
+  across sockets as well. What a step has to send is held until the step is complete and
+  then goes out in as few datagrams as will do, mocap first (ArduPilot's UDP ports pack
+  whole frames into a datagram the same way): a client is woken once a step, not once a
+  message, and a reply to what came in while waiting goes out before the wait goes on.
 
 All time stamps sent (time_boot_ms, time_usec, TIMESYNC) are sim time (ArduPilot's: time
 since its own boot).
@@ -72,7 +75,15 @@ from sitl.common.personality import (
 )
 from sitl.common.signing import KEY_BYTES, KeyStore, ticks_at
 from sitl.gripper_device import GripperDevice, GripperModel
-from sitl.links import SIGNATURE_REFUSED, Address, TcpClient, TcpLink, UdpLink, pack
+from sitl.links import (
+    SIGNATURE_REFUSED,
+    Address,
+    TcpClient,
+    TcpLink,
+    UdpLink,
+    frames_in_datagrams,
+    pack,
+)
 from sitl.mocap_model import MocapModel, MocapSample
 from sitl.objects import GraspEvent, GraspWorld
 from sitl.payload import PayloadSchedule
@@ -264,6 +275,8 @@ class Simulator:
         self._tcp: TcpLink | None = None
         self._pending: deque[tuple[int, Message]] = deque()
         self._mocap_sock: socket.socket | None = None
+        self._mocap_held: list[bytes] = []
+        """Lock-step: this step's mocap frames, sent by ``_release``."""
         self._mocap_enc = mavlink.MAVLink(None, srcSystem=cfg.mocap_ids[0],
                                       srcComponent=cfg.mocap_ids[1])
         if cfg.mocap_signing_key is not None:
@@ -321,6 +334,9 @@ class Simulator:
             self._sel.register(link.sock, selectors.EVENT_READ, ("listen" if link.tcp else
                                                                 "udp", i, None))
         self._mocap_sock = self._bind(cfg.mocap_port)
+        if cfg.lockstep:
+            for link in self._links:
+                link.holding = True
         self._sel.register(self._mocap_sock, selectors.EVENT_READ, ("mocap", -1, None))
 
     @property
@@ -588,6 +604,10 @@ class Simulator:
         enc = self._mocap_enc
         sock = self._mocap_sock
         stats = self.stats
+        if self.config.lockstep:
+            self._mocap_held += [pack(enc, m) for m in msgs]
+            stats.mocap_out += len(msgs)
+            return
         for m in msgs:
             b = pack(enc, m)
             try:
@@ -628,11 +648,37 @@ class Simulator:
                 got = got or r
         return self._handle_pending(stop_at_token=False) or got
 
+    def _release(self) -> None:
+        """Lock-step: send what is held, mocap first (a client that has read the FCU's
+        last message of a step then finds the step's poses waiting: ``_pin_to_one_cpu``)."""
+        stats = self.stats
+        held, self._mocap_held = self._mocap_held, []
+        target = self.config.mocap_target
+        if held and target is not None and self._mocap_sock is not None:
+            for data in frames_in_datagrams(held):
+                try:
+                    self._mocap_sock.sendto(data, target)
+                except OSError:
+                    stats.send_errors += 1
+        for link in self._links:
+            try:
+                link.release()
+            except OSError:
+                stats.send_errors += 1
+
     def _read_until_setpoint(self) -> bool:
-        """Lock-step wait: handle input in arrival order until a step token (True) or
-        a stop request (False); what follows the token waits for the next stop. With no
-        token for LOCKSTEP_STALL_S of wall time, it advances anyway, one step per step
-        of wall time (the client went quiet: the FCU must still act on its own)."""
+        """Lock-step wait: send the step held, then handle input in arrival order until
+        a step token (True) or a stop request (False); what follows the token waits for
+        the next stop. With no token for LOCKSTEP_STALL_S of wall time, it advances
+        anyway, one step per step of wall time (the client went quiet: the FCU must
+        still act on its own). Replies made while waiting go out as each read is done."""
+        self._release()
+        try:
+            return self._wait_for_token()
+        finally:
+            self._release()
+
+    def _wait_for_token(self) -> bool:
         if self._handle_pending(stop_at_token=True):
             self._stalled = False
             return True
@@ -646,6 +692,7 @@ class Simulator:
                 # it has heard us: repeat the heartbeat once a wall second, as PX4 does.
                 beacon_s = now
                 self._beacon()
+                self._release()
             if stalled and now - waited_from >= self.config.step_s:
                 return True
             # Before the first token nothing is lost by waiting: a run starts the same
@@ -674,6 +721,7 @@ class Simulator:
                     if r:
                         self._stalled = False
                         return True
+            self._release()
         return False
 
     def _accept(self) -> None:

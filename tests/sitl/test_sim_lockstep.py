@@ -6,18 +6,26 @@ against hangs.
 
 from __future__ import annotations
 
+import contextlib
 import itertools
+import socket
 import struct
+from typing import Any
 
 import pytest
 
+from sitl.links import frames_in_datagrams
+from sitl.scenario import load_scenario
+from sitl.sim import SimConfig, Simulator
 from tests.sitl.helpers import (
     MAV,
     NO_SIGNAL_MASK,
+    WALL_TIMEOUT_S,
     AltitudeHold,
     Pilot,
     arm_offboard,
     custom_main_sub,
+    mavutil,
     running_sim,
 )
 
@@ -409,3 +417,70 @@ def test_takeoff_loiter_rtl_and_land_on_the_fcus_own_control() -> None:
         p.run_until(lambda q: not q.heartbeat.base_mode & MAV.MAV_MODE_FLAG_SAFETY_ARMED, 2500)
         assert custom_main_sub(p.heartbeat.custom_mode) == (4, 6)
         assert sim.plant.on_ground
+
+
+def _frames(data: bytes) -> list[Any]:
+    """The messages of one datagram, parsed on their own (as the daemon does)."""
+    dec = mavutil.mavlink.MAVLink(None)
+    dec.robust_parsing = True
+    return dec.parse_buffer(data) or []
+
+
+def test_frames_join_whole_into_as_few_datagrams_as_the_limit_allows() -> None:
+    frames = [b"a" * 300, b"b" * 300, b"c" * 500, b"d" * 1200]
+    assert frames_in_datagrams(frames, limit=1000) == [
+        b"a" * 300 + b"b" * 300, b"c" * 500, b"d" * 1200,
+    ]  # fmt: skip
+    assert frames_in_datagrams(frames, limit=1100) == [
+        b"a" * 300 + b"b" * 300 + b"c" * 500, b"d" * 1200,
+    ]  # fmt: skip
+    assert frames_in_datagrams([]) == []
+
+
+def test_a_step_goes_out_in_one_datagram_its_timesync_answer_last_mocap_first() -> None:
+    """A client that sends its setpoint and TIMESYNC request together gets the next step
+    in one datagram ending with the answer, and finds the step's mocap poses (both
+    messages of each) already waiting on their own socket when it has read it."""
+    socks = []
+    for _ in range(2):
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        s.bind(("127.0.0.1", 0))
+        s.settimeout(WALL_TIMEOUT_S)
+        socks.append(s)
+    onboard, mocap = socks
+    cfg = SimConfig(
+        onboard_port=0, gcs_port=0, mocap_port=0, lockstep=True, gripper=False,
+        onboard_target=onboard.getsockname(), gcs_target=None,
+        mocap_target=mocap.getsockname(),
+    )  # fmt: skip
+    enc = mavutil.mavlink.MAVLink(None, srcSystem=1, srcComponent=191)
+    with Simulator(load_scenario("default"), cfg) as sim:
+        first, _ = onboard.recvfrom(65535)  # the first step, sent before any token
+        assert any(m.get_type() == "ATTITUDE" for m in _frames(first))
+        port = sim.ports["onboard"]
+        poses = 0
+        for k in range(1, 41):
+            token = enc.set_attitude_target_encode(k * 10, 1, 1, NO_SIGNAL_MASK,
+                                                   [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, 0.0)
+            request = enc.timesync_encode(0, k)
+            onboard.sendto(token.pack(enc) + request.pack(enc), ("127.0.0.1", port))
+            data, _ = onboard.recvfrom(65535)
+            msgs = _frames(data)
+            names = [m.get_type() for m in msgs]
+            assert names[-1] == "TIMESYNC" and msgs[-1].ts1 == k, names
+            assert "ATTITUDE" in names
+            mocap.setblocking(False)  # already there: no wait
+            with contextlib.suppress(BlockingIOError):
+                while True:
+                    got = [m.get_type() for m in _frames(mocap.recvfrom(65535)[0])]
+                    assert got and len(got) % 2 == 0
+                    assert set(got) == {"ATT_POS_MOCAP", "ODOMETRY"}
+                    poses += len(got) // 2
+            mocap.setblocking(True)
+        onboard.setblocking(False)
+        with pytest.raises(BlockingIOError):  # nothing but the one datagram per step
+            onboard.recvfrom(65535)
+    for s in socks:
+        s.close()
+    rate_hz = load_scenario("default").noise.mocap.rate_hz
+    assert abs(poses - rate_hz * 0.4) <= 2  # 40 steps of 10 ms
