@@ -7,12 +7,15 @@ the simulator is a second process the daemon talks to only over sockets and a pt
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
+import yaml
 
 from sav_offboard.logs.flightlog import read_controller_log
 
@@ -77,16 +80,26 @@ def test_circle_257g_dompc_holds_altitude_where_nmpc_sags(
 
 
 @pytest.mark.integration
-def test_circle_257g_on_a_draggy_airframe_tracks_with_the_drag_configured(
-    fly: Callable[..., dict[str, Any]],
+def test_circle_257g_on_a_draggy_airframe_tracks_with_what_sysid_identified(
+    fly: Callable[..., dict[str, Any]], tmp_path: Path,
 ) -> None:
-    """circle-257g on an airframe with PX4 SIH's linear drag (1.0 N/(m/s) per axis). With
-    the identified drag in the vehicle section, DOMPC's NMPC predicts it turning with the
-    velocity and the observer estimates only what is left (the load): the circle is
-    flown within 8 cm RMSE per axis. Without it the observer's lagging, constant-held
-    estimate of a disturbance that turns at 1.1 rad/s leaves the vehicle behind."""
-    drag = fly("circle-257g-drag", "dompc", "--set", "control.vehicle.drag_frd_n_s_m=[1, 1, 1]")
+    """circle-257g on an airframe with PX4 SIH's linear drag (1.0 N/(m/s) per axis). The
+    packaged config knows no drag: the observer's lagging, constant-held estimate of a
+    disturbance that turns at 1.1 rad/s leaves the vehicle behind. ``sav-offboard sysid``
+    on that flight's log writes the overlay (drag, hover thrust, time constants) with
+    which DOMPC's NMPC predicts the drag turning with the velocity and the observer
+    estimates only what is left (the load): the circle within 8 cm RMSE per axis."""
     default = fly("circle-257g-drag", "dompc")
+    assert default["_exit"] == 0, default["_output"]
+    overlay = tmp_path / "drag.yaml"
+    sysid = subprocess.run(
+        [sys.executable, "-m", "sav_offboard.cli", "sysid", default["log_dir"],
+         "--overlay-out", str(overlay)], capture_output=True, text=True, timeout=120,
+        check=False)  # fmt: skip
+    assert sysid.returncode == 0, sysid.stdout + sysid.stderr
+    drag_n_s_m = yaml.safe_load(overlay.read_text())["control"]["vehicle"]["drag_frd_n_s_m"]
+    assert 0.6 < drag_n_s_m[0] < 1.0 and 0.6 < drag_n_s_m[1] < 1.0  # per 1.002 kg
+    drag = fly("circle-257g-drag", "dompc", "--overlay", str(overlay))
     for s in (drag, default):
         assert s["_exit"] == 0, s["_output"]
         assert s["final_state"] == "DONE" and s["failsafes"] == []
