@@ -98,6 +98,7 @@ mission:
     mocap_hold_s: 2.0
     mocap_recover_s: 0.5
     solver_fail_max_s: 0.5
+    thrust_limit_s: 2.0         # at full thrust this long, below the reference: land
 
 log:
   dir: logs

@@ -275,9 +275,12 @@ class FailsafeConfig(Section):
     """Mocap must be fresh this long to count as back, s."""
     solver_fail_max_s: float = 0.5
     """A controller failing this long without a break hands the landing to the FCU, s."""
+    thrust_limit_s: float = 2.0
+    """At full thrust this long without a break, below the reference: more than the
+    vehicle can lift; land, s."""
 
     def check(self, c: Checks) -> None:
-        c.positive("mocap_stale_s", "mocap_hold_s", "solver_fail_max_s")
+        c.positive("mocap_stale_s", "mocap_hold_s", "solver_fail_max_s", "thrust_limit_s")
         c.non_negative("mocap_recover_s")
 
 

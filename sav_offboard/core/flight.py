@@ -38,7 +38,7 @@ from sav_offboard.core.hover import hover_disturbance_ned, hover_thrust_of, lift
 from sav_offboard.core.restart import FOUND_ARMED, GuardStep, StartGuard
 from sav_offboard.core.snapshot import AttitudeSource, TelemetrySnapshot
 from sav_offboard.core.stats import FlightStats
-from sav_offboard.core.stuck import StuckDetector
+from sav_offboard.core.stuck import StuckDetector, at_thrust_limit
 from sav_offboard.frames import GRAVITY_M_S2, FloatArray, quat_to_euler, quat_to_rotmat
 from sav_offboard.logs.flightlog import ControllerRecord
 from sav_offboard.mission.machine import Mission
@@ -156,6 +156,7 @@ class FlightCore:
         self.learnt_hover_norm = math.nan
         """The observer's newest hover thrust, payload included (normalised; NaN: none)."""
         self._stuck = StuckDetector()
+        self._at_thrust_limit = False
         self._last_command: AttitudeThrustCommand | None = None
         self._trouble: CommandStatus | None = None
         self._trouble_ticks = 0
@@ -321,8 +322,10 @@ class FlightCore:
         if out.command_mode is not CommandMode.TRACK or state is None or ref is None \
                 or cmd is None:
             self._stuck.clear()
+            self._at_thrust_limit = False
             return False
         below_m = float(state.p_ned[2] - ref.p_ned[2])  # NED: the reference higher
+        self._at_thrust_limit = at_thrust_limit(cmd.thrust_norm, below_m)
         stuck = self._stuck.step(now_s, below_m, -float(state.v_ned[2]), cmd.thrust_acc_m_s2)
         if stuck:
             log.warning("controller stuck at %.2f m below its reference with %.1f m/s^2 of "
@@ -391,6 +394,7 @@ class FlightCore:
             gripper_applied_us=snap.gripper_applied_us,
             gripper_failed_us=snap.gripper_failed_us,
             solver_ok=last is None or last.ok,
+            at_thrust_limit=self._at_thrust_limit,
             d_ned=est.d_ned if est is not None else None,
             landed=snap.landed,
             shutdown_requested=snap.shutdown_requested,

@@ -26,6 +26,17 @@ HOLD_S = 0.2
 """For this long, s."""
 
 
+FULL_THRUST_NORM = 0.99
+"""A command at or above this (normalised) is at full thrust."""
+
+
+def at_thrust_limit(thrust_norm: float, height_below_ref_m: float) -> bool:
+    """A command at full thrust (thrust_norm, 0..1) with the vehicle still BELOW_M or more
+    below its reference (height_below_ref_m, m, > 0 below): the opposite of stuck, the
+    vehicle asked for everything it has; if it lasts, more than it can lift."""
+    return thrust_norm >= FULL_THRUST_NORM and height_below_ref_m >= BELOW_M
+
+
 @dataclass
 class StuckDetector:
     """``step`` once per tracked tick; True at the tick the controller is found stuck."""

@@ -132,6 +132,7 @@ class Mission:
         self._confirmed = False
         self._offboard_seen = False
         self._solver_bad_since_t_s: float | None = None
+        self._thrust_limit_since_t_s: float | None = None
         self._resume: MissionState | None = None
         self._abandoned = False
         self._reported: set[FailsafeReason] = set()
@@ -471,6 +472,15 @@ class Mission:
             self._solver_bad_since_t_s = None
         if s is S.LAND:
             return
+        if inp.at_thrust_limit:
+            if self._thrust_limit_since_t_s is None:
+                self._thrust_limit_since_t_s = self._t_s
+            if self._t_s - self._thrust_limit_since_t_s >= fs.thrust_limit_s:
+                self._raise(FailsafeReason.THRUST_LIMIT)
+                self._enter(S.LAND)
+                return
+        else:
+            self._thrust_limit_since_t_s = None
         if not inp.estimator_ok:
             self._raise(FailsafeReason.ESTIMATOR_LOST)
             self._enter(S.LAND)

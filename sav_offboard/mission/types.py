@@ -57,6 +57,7 @@ class FailsafeReason(enum.Enum):
     MOCAP_LOST = "mocap lost: holding on the FCU's estimate"
     MOCAP_TIMEOUT = "mocap did not come back: landing on the FCU's estimate"
     TARGET_NOT_REACHED = "target not reached in time: landing"
+    THRUST_LIMIT = "at full thrust and still below the reference: more than it can lift, landing"
     LAND_NOT_DETECTED = "touchdown not detected in time: landing handed to the FCU"
     FCU_NOT_LANDED = "the FCU does not report landed at idle: landing handed to the FCU"
     DISARM_FORCED = "disarm refused after touchdown: forcing it"
@@ -97,6 +98,8 @@ class MissionInputs:
     gripper_failed_us: pulse width of the newest command that failed (ERR or no answer),
     None once a later command succeeded.
     solver_ok: the controller's last solve succeeded.
+    at_thrust_limit: the last command was at full thrust with the vehicle below its
+    reference (``core/stuck.py``'s ``at_thrust_limit``).
     d_ned: the observer's disturbance estimate (3,), m/s^2, NED (None: no observer).
     landed: the FCU's landed state (None: not reported).
     shutdown_requested: SIGTERM (or the operator) asks the mission to land and finish.
@@ -120,6 +123,7 @@ class MissionInputs:
     gripper_applied_us: int | None = None
     gripper_failed_us: int | None = None
     solver_ok: bool = True
+    at_thrust_limit: bool = False
     d_ned: FloatArray | None = None
     landed: bool | None = None
     shutdown_requested: bool = False

@@ -109,3 +109,20 @@ def test_circle_257g_on_a_draggy_airframe_tracks_with_what_sysid_identified(
         assert default["rmse_m"][axis] > 2 * drag["rmse_m"][axis]  # the drag is there
     assert drag["rmse_m"]["z"] < 0.05
     assert drag["landing"]["touchdown_speed_m_s"] <= 0.2
+
+
+@pytest.mark.integration
+def test_more_than_the_vehicle_can_lift_is_landed_by_the_daemon(
+    fly: Callable[..., dict[str, Any]],
+) -> None:
+    """thrust-limit: a heavier airframe than configured, a tired battery, wind, and 450 g
+    hung under it at 0.5 m: more than full thrust lifts. The vehicle sinks to the floor at
+    full thrust; the daemon sees it (THRUST_LIMIT), lands it and disarms: the FCU never
+    disarms it on the floor, the controller never sits at zero thrust."""
+    s = fly("thrust-limit", "dompc")
+    assert s["_exit"] == 0, s["_output"]
+    assert s["final_state"] == "DONE"
+    assert "THRUST_LIMIT" in s["failsafes"]
+    assert not {"DISARMED_IN_FLIGHT", "LEFT_OFFBOARD", "FCU_LINK_LOST"} & set(s["failsafes"])
+    assert s["states"][-4:] == ["LAND", "TOUCHDOWN", "DISARM", "DONE"]
+    assert s["landing"]["disarm"] == {"sent": 1, "accepted": 1, "refused": 0, "unanswered": 0}

@@ -67,6 +67,7 @@ class World:
     pressure_kpa: float = 0.0
     inflate_kpa_s: float = 25.0
     solver_ok: bool = True
+    at_thrust_limit: bool = False
     d_ned: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, -0.3]))
     """The observer's d_ned with nothing held (a hover-thrust error makes it nonzero)."""
     observer: bool = True  # False: no estimate (d_ned None)
@@ -98,7 +99,8 @@ class World:
             armed=self.armed, in_offboard=self.in_offboard, mocap_age_s=age,
             estimator_ok=self.estimator_ok, gripper_ok=self.gripper_ok,
             gripper_pressure_kpa=self.pressure_kpa, gripper_applied_us=self.applied_us,
-            gripper_failed_us=self.failed_us, solver_ok=self.solver_ok, d_ned=self.observed_d(),
+            gripper_failed_us=self.failed_us, solver_ok=self.solver_ok, at_thrust_limit=self.at_thrust_limit,
+            d_ned=self.observed_d(),
             shutdown_requested=self.shutdown, yaw_rad=0.0,
             fcu_prearm_ok=self.t_s >= self.prearm_ok_at_s,
             spooling=self.armed and self.t_s - self.armed_t_s < self.spool_up_s,
@@ -475,6 +477,23 @@ def test_persistent_solver_failure_hands_landing_to_the_fcu() -> None:
         GRASP.failsafe.solver_fail_max_s, abs=2 * DT_S)
     assert fcu[-1].command_mode is CommandMode.NONE  # out of offboard: hands off
     assert not world.armed
+
+
+def test_more_than_the_vehicle_can_lift_lands_it() -> None:
+    limit = at_state(S.TRANSPORT, lambda w: setattr(w, "at_thrust_limit", True), 0.5)
+    outs, world = fly(GRASP, hooks=[limit])
+    assert states(outs)[-5:] == [S.TRANSPORT, S.LAND, S.TOUCHDOWN, S.DISARM, S.DONE]
+    assert events(outs) == [F.THRUST_LIMIT]
+    assert first(outs, S.LAND).t_s - first(outs, S.TRANSPORT).t_s == pytest.approx(
+        0.5 + GRASP.failsafe.thrust_limit_s, abs=2 * DT_S)
+    assert not world.armed
+
+
+def test_a_moment_at_full_thrust_is_no_failsafe() -> None:
+    on = at_state(S.TRANSPORT, lambda w: setattr(w, "at_thrust_limit", True), 0.2)
+    off = at_state(S.TRANSPORT, lambda w: setattr(w, "at_thrust_limit", False), 1.5)
+    outs, _ = fly(GRASP, hooks=[on, off])
+    assert F.THRUST_LIMIT not in events(outs)
 
 
 def test_shutdown_in_flight_lands_and_finishes() -> None:
