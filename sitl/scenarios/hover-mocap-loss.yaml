@@ -3,8 +3,8 @@
 # the daemon lands on the FCU's own estimate and disarms.
 version: 1
 extends: hover
-description: "Hover; mocap lost for good at t = 14 s"
+description: "Hover; mocap lost for good at t = 19 s"
 
 noise:
   mocap:
-    dropouts: [[14.0, 100000.0]]
+    dropouts: [[19.0, 100000.0]]

@@ -53,8 +53,8 @@ MOCAP_STALE_S = 0.5  # mocap.stale_s
 MOCAP_HOLD_S = 2.0  # mission.failsafe.mocap_hold_s
 MOCAP_RECOVER_S = 0.5  # mission.failsafe.mocap_recover_s
 SOLVER_FAIL_MAX_S = 0.5  # mission.failsafe.solver_fail_max_s
-DROPOUT_START_S = 14.0  # noise.mocap.dropouts of hover-mocap-dropout / hover-mocap-loss
-DROPOUT_END_S = 15.0  # hover-mocap-dropout only
+DROPOUT_START_S = 19.0  # noise.mocap.dropouts of hover-mocap-dropout / hover-mocap-loss
+DROPOUT_END_S = 20.0  # hover-mocap-dropout only
 LAND_SPEED_M_S = 0.3  # mission.land.speed_m_s
 
 
@@ -105,8 +105,10 @@ def _assert_flew_safely_and_landed(log: Log) -> None:
     # (the drop to idle thrust on touchdown settles it on its fingertips for a moment)
     after = log["t_s"] >= land_to
     assert np.all(np.abs(log["p_d_m"][after]) < 0.1)
+    # at rest by the position (the FCU's velocity on the ground is as noisy as a real
+    # PX4's: 0.1-0.2 m/s)
     last_s = log["t_s"] >= log["t_s"][-1] - 1.0
-    assert np.all(np.abs(log["v_d_m_s"][last_s]) < 0.05)
+    assert np.ptp(log["p_d_m"][last_s]) < 0.02
 
 
 # --- mocap dropouts -------------------------------------------------------------------
@@ -234,7 +236,9 @@ def test_controller_failure_gives_the_safe_command_then_the_fcu_lands(
     assert "Disarmed by landing" in s["_output"]  # the FCU's own landing disarmed it
 
     log = read_controller_log(flight_dir(tmp_path / "logs"))
-    tracked = np.isin(log["mission_state"], ["TAKEOFF", "LAND", "FCU_LAND"])
+    # the controller's steps (the lift-off's thrust ramp before them is no solve)
+    tracked = np.isin(log["mission_state"], ["TAKEOFF", "LAND", "FCU_LAND"]) \
+        & (log["solve_time_s"] > 0.0)
     assert tracked.sum() > 10
     assert np.all(log["status"][tracked] == "SOLVER_FAILED")
     # the safe command: level, current heading, hover thrust (the FCU's MPC_THR_HOVER)
