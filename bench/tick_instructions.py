@@ -2,6 +2,7 @@
 not move, so a regression shows even on a noisy VM.
 
     python -m bench.tick_instructions [--ticks 200] [--json]
+    python -m bench.tick_instructions --qemu qemu-aarch64 --qemu-plugin libsavinsn.so [--json]
 
 Flies the flight core (``FlightCore.step``: observer, mission, the DOMPC's acados solve)
 of the shipped ``hover`` mission in-process against a kinematic vehicle (it takes the
@@ -15,10 +16,17 @@ functions of their own; their inclusive counts less the cost of an empty wrapper
 (calibrated alongside) give the split. Instructions are user-space only: the kernel's
 share of the send is not in them.
 
+With ``--qemu`` the same flight is counted by qemu-user instead, for a machine valgrind
+cannot run the flight on (arm64 under emulation): ``bench/qemu_insn_count.c``, a qemu TCG
+plugin (built as its header says), counts the guest instructions the same markers enclose,
+which now mark with a system call the plugin watches (``SAV_INSN_SYSCALL``). Both count
+user-space instructions of the marked thread as the CPU executes them; the ``--qemu``
+count of an x86_64 flight (``qemu-x86_64 -cpu max``) checks it against callgrind's.
+
 One JSON line: instructions per tick (mean) and per phase, ticks, arch, machine, the
-Python and valgrind versions. Needs valgrind and a C compiler (the marker functions are
-compiled at run time). The counts depend on the Python, numpy and acados builds, not on
-the load: compare figures of one environment.
+Python version and the counter's. Needs valgrind (or qemu-user and the plugin) and a C
+compiler (the marker functions are compiled at run time). The counts depend on the
+Python, numpy and acados builds, not on the load: compare figures of one environment.
 """
 
 from __future__ import annotations
@@ -43,15 +51,30 @@ from typing import Any
 PHASES = ("observer", "mission", "solve", "send")
 """The phases split out of a tick; the rest of ``FlightCore.step`` is ``core_other``."""
 
+SAV_INSN_SYSCALL = 0x5A0F
+"""The system call no kernel has that ``bench/qemu_insn_count.c`` takes as a marker."""
+
 _MARKS_C = """\
-#include <valgrind/callgrind.h>
 typedef void (*sav_cb)(void);
-/* f() with callgrind's collection toggled around it, or plainly (the same call cost) */
-void sav_collect(sav_cb f) { CALLGRIND_TOGGLE_COLLECT; f(); CALLGRIND_TOGGLE_COLLECT; }
+#ifdef SAV_QEMU
+/* qemu_insn_count.c's markers: an unknown system call, answered ENOSYS */
+#include <unistd.h>
+#define SAV_ON syscall(SAV_QEMU, 1L)
+#define SAV_OFF syscall(SAV_QEMU, 2L)
+#define SAV_START
+#define SAV_DUMP(name, index) syscall(SAV_QEMU, 3L, index)
+#else
+#include <valgrind/callgrind.h>
+#define SAV_ON CALLGRIND_TOGGLE_COLLECT
+#define SAV_OFF CALLGRIND_TOGGLE_COLLECT
+#define SAV_START CALLGRIND_START_INSTRUMENTATION
+#define SAV_DUMP(name, index) CALLGRIND_DUMP_STATS_AT(name)
+#endif
+/* f() with the collection toggled around it, or plainly (the same call cost) */
+void sav_collect(sav_cb f) { SAV_ON; f(); SAV_OFF; }
 void sav_plain(sav_cb f) { f(); }
-void sav_start(void) { CALLGRIND_START_INSTRUMENTATION; }
-void sav_dump(const char* name) { CALLGRIND_DUMP_STATS_AT(name); }
-int sav_on_valgrind(void) { return RUNNING_ON_VALGRIND; }
+void sav_start(void) { SAV_START; }
+void sav_dump(const char* name, long index) { SAV_DUMP(name, index); }
 """
 _CB = ctypes.CFUNCTYPE(None)
 _WARMUP_LIMIT_S = 30.0
@@ -59,12 +82,15 @@ SEGMENTS = ("empty", "tick", *PHASES)
 """What each run of ``--ticks`` ticks counts, in order ("empty": the wrapper alone)."""
 
 
-def _build_marks(workdir: Path) -> Path:
-    """Compile the marker functions against valgrind's client-request header."""
+def _build_marks(workdir: Path, qemu: bool) -> Path:
+    """Compile the marker functions: callgrind's client requests, or (``qemu``) the
+    plugin's system call."""
     src, lib = workdir / "marks.c", workdir / "libsavmarks.so"
     src.write_text(_MARKS_C)
     cc = os.environ.get("CC", "cc")
-    subprocess.run([cc, "-O1", "-shared", "-fPIC", "-o", str(lib), str(src)], check=True)
+    flags = [f"-DSAV_QEMU={SAV_INSN_SYSCALL}"] if qemu else []
+    cmd = [cc, "-O1", "-shared", "-fPIC", *flags, "-o", str(lib), str(src)]
+    subprocess.run(cmd, check=True)
     return lib
 
 
@@ -107,6 +133,7 @@ def _worker(ticks: int, marks_lib: Path) -> None:
     from sav_offboard.mission.types import MissionState
 
     marks = ctypes.CDLL(str(marks_lib))
+    marks.sav_dump.argtypes = [ctypes.c_char_p, ctypes.c_long]
     with tempfile.TemporaryDirectory() as tmp:
         ports = {"onboard": 1, "tcp": 1, "mocap": 1}
         config = parse_config(sitl_config("hover", None, Path(tmp), ports), "<hover>")
@@ -213,10 +240,13 @@ def _worker(ticks: int, marks_lib: Path) -> None:
                 raise SystemExit(f"the counted ticks must fly: {out.status.text}")
             fly(out)
             now_s = round(now_s + dt_s, 9)
-        marks.sav_dump(segment.encode())
+        marks.sav_dump(segment.encode(), SEGMENTS.index(segment))
     link.close()
     loop.close()
-    print(json.dumps({"states": sorted(states), "p_ned_m": [round(float(x), 3) for x in p]}))
+    print(json.dumps({
+        "states": sorted(states), "p_ned_m": [round(float(x), 3) for x in p],
+        "arch": platform.machine(), "python": platform.python_version(),
+    }))  # fmt: skip
 
 
 def _segment_counts(out_file: Path) -> dict[str, int]:
@@ -231,39 +261,69 @@ def _segment_counts(out_file: Path) -> dict[str, int]:
     return counts
 
 
-def _valgrind_version() -> str:
-    out = subprocess.run(["valgrind", "--version"], capture_output=True, text=True)
-    return out.stdout.strip()
+def _qemu_counts(out_file: Path) -> dict[str, int]:
+    """Instructions of each dump (``dump <segment index> <count>``) the plugin wrote."""
+    counts: dict[str, int] = {}
+    for line in out_file.read_text().splitlines():
+        _, index, count = line.split()
+        counts[SEGMENTS[int(index)]] = int(count)
+    return counts
 
 
-def measure(ticks: int) -> dict[str, Any]:
-    """Run the counted flight under callgrind; the figures as a JSON-ready dict."""
-    if shutil.which("valgrind") is None or shutil.which("callgrind_annotate") is None:
+def _version(cmd: list[str]) -> str:
+    out = subprocess.run(cmd, capture_output=True, text=True)
+    return out.stdout.strip().splitlines()[0] if out.stdout.strip() else "unknown"
+
+
+def _counted_run(ticks: int, qemu: list[str] | None) -> tuple[dict[str, int], dict[str, Any]]:
+    """Fly the worker under callgrind (``qemu`` None) or under ``qemu`` (the qemu-user
+    command with its plugin); the instructions of each segment and the flight's line."""
+    if qemu is None and (shutil.which("valgrind") is None
+                         or shutil.which("callgrind_annotate") is None):  # fmt: skip
         raise SystemExit("valgrind (with callgrind_annotate) is needed: apt-get install valgrind")
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
-        lib = _build_marks(work)
-        out_file = work / "callgrind.out"
-        cmd = [
-            "valgrind", "--tool=callgrind", f"--callgrind-out-file={out_file}",
-            "--instr-atstart=no", "--collect-atstart=no",
+        lib = _build_marks(work, qemu is not None)
+        out_file = work / ("qemu.out" if qemu else "callgrind.out")
+        worker = [
             sys.executable, "-m", "bench.tick_instructions", "--worker",
             "--ticks", str(ticks), "--marks", str(lib),
         ]  # fmt: skip
+        if qemu is None:
+            counter = [
+                "valgrind", "--tool=callgrind", f"--callgrind-out-file={out_file}",
+                "--instr-atstart=no", "--collect-atstart=no",
+            ]  # fmt: skip
+        else:
+            plugin, *rest = qemu[1:]
+            counter = [qemu[0], *rest, "-plugin", f"{plugin},out={out_file}"]
         env = {**os.environ, "PYTHONHASHSEED": "0"}
-        run = subprocess.run(cmd, env=env, capture_output=True, text=True)
+        run = subprocess.run(counter + worker, env=env, capture_output=True, text=True)
         if run.returncode != 0:
             raise SystemExit(f"the counted flight failed:\n{run.stderr[-3000:]}")
         flight = json.loads(run.stdout.strip().splitlines()[-1])
-        counts = _segment_counts(out_file)
+        counts = _qemu_counts(out_file) if qemu else _segment_counts(out_file)
     missing = set(SEGMENTS) - set(counts)
     if missing:
-        raise SystemExit(f"no count for {sorted(missing)} in callgrind's output")
+        raise SystemExit(f"no count for {sorted(missing)} in the counter's output")
+    return counts, flight
+
+
+def measure(ticks: int, qemu: list[str] | None = None) -> dict[str, Any]:
+    """Run the counted flight under callgrind, or under ``qemu`` ([qemu-user binary,
+    plugin library, further qemu options]); the figures as a JSON-ready dict."""
+    counts, flight = _counted_run(ticks, qemu)
     wrapper = counts["empty"] / ticks
     # each tick holds its own wrapper and one plain wrapper per phase
     tick_total = counts["tick"] / ticks - wrapper * (1 + len(PHASES))
     per_phase = {phase: counts[phase] / ticks - wrapper for phase in PHASES}
     per_phase["core_other"] = tick_total - sum(per_phase.values())
+    counter: dict[str, Any]
+    if qemu is None:
+        counter = {"counter": "callgrind", "valgrind": _version(["valgrind", "--version"])}
+    else:
+        counter = {"counter": "qemu-user plugin (bench/qemu_insn_count.c)",
+                   "qemu": _version([qemu[0], "--version"]), "qemu_options": qemu[2:]}  # fmt: skip
     return {
         "bench": "tick_instructions",
         "instructions_per_tick": round(tick_total),
@@ -271,10 +331,10 @@ def measure(ticks: int) -> dict[str, Any]:
         "wrapper_instructions": round(wrapper),
         "ticks": ticks,
         "mission_states": flight["states"],
-        "arch": platform.machine(),
+        "arch": flight["arch"],
         "machine": platform.node(),
-        "python": platform.python_version(),
-        "valgrind": _valgrind_version(),
+        "python": flight["python"],
+        **counter,
     }
 
 
@@ -283,6 +343,13 @@ def main(argv: list[str] | None = None) -> None:
                                 description=__doc__.split("\n\n")[0])  # fmt: skip
     p.add_argument("--ticks", type=int, default=200, help="ticks counted (default 200)")
     p.add_argument("--json", action="store_true", help="one JSON line only")
+    p.add_argument("--qemu", metavar="QEMU_USER",
+                   help="count under this qemu-user binary (e.g. qemu-aarch64) and "
+                   "--qemu-plugin, not callgrind")  # fmt: skip
+    p.add_argument("--qemu-plugin", type=Path, metavar="SO",
+                   help="bench/qemu_insn_count.c built as its header says")  # fmt: skip
+    p.add_argument("--qemu-cpu", metavar="MODEL",
+                   help="qemu's -cpu (qemu-x86_64 needs max: the builds use AVX2)")  # fmt: skip
     p.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--marks", type=Path, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
@@ -291,7 +358,13 @@ def main(argv: list[str] | None = None) -> None:
     if args.worker:
         _worker(args.ticks, args.marks)
         return
-    result = measure(args.ticks)
+    qemu = None
+    if args.qemu:
+        if args.qemu_plugin is None or not args.qemu_plugin.is_file():
+            p.error("--qemu needs --qemu-plugin, the built bench/qemu_insn_count.c")
+        cpu = ["-cpu", args.qemu_cpu] if args.qemu_cpu else []
+        qemu = [args.qemu, str(args.qemu_plugin.resolve()), *cpu]
+    result = measure(args.ticks, qemu)
     if not args.json:
         phases = ", ".join(f"{k} {v / 1e3:.0f}k" for k, v in result["per_phase"].items())
         print(f"{result['instructions_per_tick'] / 1e6:.3f} M instructions per tick "
