@@ -481,18 +481,18 @@ def test_persistent_solver_failure_hands_landing_to_the_fcu() -> None:
 
 
 def test_more_than_the_vehicle_can_lift_lands_it() -> None:
-    limit = at_state(S.TRANSPORT, lambda w: setattr(w, "at_thrust_limit", True), 0.5)
+    limit = at_state(S.GOTO_OBJECT, lambda w: setattr(w, "at_thrust_limit", True), 0.1)
     outs, world = fly(GRASP, hooks=[limit])
-    assert states(outs)[-5:] == [S.TRANSPORT, S.LAND, S.TOUCHDOWN, S.DISARM, S.DONE]
+    assert states(outs)[-5:] == [S.GOTO_OBJECT, S.LAND, S.TOUCHDOWN, S.DISARM, S.DONE]
     assert events(outs) == [F.THRUST_LIMIT]
-    assert first(outs, S.LAND).t_s - first(outs, S.TRANSPORT).t_s == pytest.approx(
-        0.5 + GRASP.failsafe.thrust_limit_s, abs=2 * DT_S)
+    assert first(outs, S.LAND).t_s - first(outs, S.GOTO_OBJECT).t_s == pytest.approx(
+        0.1 + GRASP.failsafe.thrust_limit_s, abs=0.1)  # the hook and the inputs: a few ticks
     assert not world.armed
 
 
 def test_a_moment_at_full_thrust_is_no_failsafe() -> None:
-    on = at_state(S.TRANSPORT, lambda w: setattr(w, "at_thrust_limit", True), 0.2)
-    off = at_state(S.TRANSPORT, lambda w: setattr(w, "at_thrust_limit", False), 1.5)
+    on = at_state(S.GOTO_OBJECT, lambda w: setattr(w, "at_thrust_limit", True), 0.1)
+    off = at_state(S.GOTO_OBJECT, lambda w: setattr(w, "at_thrust_limit", False), 1.5)
     outs, _ = fly(GRASP, hooks=[on, off])
     assert F.THRUST_LIMIT not in events(outs)
 
