@@ -60,11 +60,15 @@ MISSION = "hover-mocap-dropout"
 tests fly it."""
 GRASP_MISSION = "grasp-tube"
 """The shipped mission (and world) the other faults fly: the grasp of the tube."""
-HOVER_PHASE_START_S = {"takeoff": 7.0, "tracking": 12.0, "landing": 18.0}
-"""Sim time of a fault's start in each phase of the hover (its unfaulted timeline), s."""
-GRASP_PHASE_START_S = {"takeoff": 8.0, "tracking": 12.5, "grasp-hold": 18.5,
-                       "transport": 25.5, "landing": 39.0}  # fmt: skip
-"""Sim time of a fault's start in each phase of the grasp (its unfaulted timeline), s."""
+HOVER_PHASE_START_S = {"takeoff": 11.0, "tracking": 19.0, "landing": 25.5}
+"""Sim time of a fault's start in each phase of the hover (its unfaulted timeline, PX4:
+the take-off's thrust ramp from 6.0 s, its climb from about 8.7 s, the hover 16.5-24.5 s,
+the landing to 29 s), s."""
+GRASP_PHASE_START_S = {"takeoff": 11.0, "tracking": 16.0, "grasp-hold": 23.0,
+                       "transport": 30.0, "landing": 44.0}  # fmt: skip
+"""Sim time of a fault's start in each phase of the grasp (its unfaulted timeline, PX4:
+the climb 8.7-14.9 s, the flight to the object to 18.9 s, the grasp 21.8-26.8 s, the
+transport 29-33 s, the landing 43-47.5 s), s."""
 PHASES = tuple(GRASP_PHASE_START_S)
 """Every phase, in flight order (the figures' panels)."""
 START_JITTER_S = 0.3

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from sav_offboard.experiments.faults import MISSION, scenario_yaml
+from sav_offboard.experiments.faults import HOVER_PHASE_START_S, MISSION, scenario_yaml
 from sav_offboard.links.mavlink import mavlink
 from sav_offboard.logs.flightlog import read_controller_log
 from tests.integration.conftest import (
@@ -131,8 +131,9 @@ def test_without_the_allow_lists_the_gate_keeps_the_vehicle_within_10_cm(
     mocap = s["link"]["mocap"]
     assert sent > 50
     assert mocap["foreign"] == 0
-    # each one a jump (with noise: never frozen), none taken
-    assert mocap["rejected"] == mocap["rejected_jump"] == sent, (mocap, sent)
+    # each one a jump (with noise: never frozen), or off the IMU's prediction: none taken
+    assert mocap["rejected"] == mocap["rejected_jump"] + mocap["rejected_innovation"] == sent, \
+        (mocap, sent)
     assert _hover_error_m(b.logs) < 0.10
 
 
@@ -164,7 +165,7 @@ def _motion_m(track: np.ndarray, a_s: float, b_s: float) -> float:
 @pytest.mark.parametrize("fault", ["mocap-jump-0.5m", "mocap-drift-0.2m/s"])
 def test_a_spoofed_bridge_moves_the_hovering_vehicle_at_most_10_cm(tmp_path: Path,
                                                                    fault: str) -> None:
-    start_s = 12.0  # the campaign's hover: 9.3-17.3 s
+    start_s = HOVER_PHASE_START_S["tracking"]  # the campaign's hover: 16.5-24.5 s
     s, track = _fly_fault(tmp_path, fault, start_s)
     assert s["_exit"] == 0, s["_output"]
     mocap = s["link"]["mocap"]
@@ -175,7 +176,7 @@ def test_a_spoofed_bridge_moves_the_hovering_vehicle_at_most_10_cm(tmp_path: Pat
 
 
 def test_a_frozen_bridge_in_the_take_off_ends_on_the_floor(tmp_path: Path) -> None:
-    start_s = 7.0  # the campaign's take-off: 6.0-9.3 s
+    start_s = HOVER_PHASE_START_S["takeoff"]  # in the take-off's climb: 8.7-16.5 s
     s, track = _fly_fault(tmp_path, "mocap-frozen", start_s)
     assert s["_exit"] == 0, s["_output"]
     assert s["link"]["mocap"]["rejected"] > 100
