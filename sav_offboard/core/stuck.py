@@ -16,6 +16,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from sav_offboard.frames import GRAVITY_M_S2
+
 BELOW_M = 0.3
 """The reference above the vehicle by at least this, m."""
 CLIMB_M_S = 0.2
@@ -41,7 +43,7 @@ def at_thrust_limit(thrust_norm: float, height_below_ref_m: float) -> bool:
 class StuckDetector:
     """``step`` once per tracked tick; True at the tick the controller is found stuck."""
 
-    gravity_m_s2: float = 9.80665
+    gravity_m_s2: float = GRAVITY_M_S2
     _since_s: float | None = None
     _fired: bool = False
     episodes: int = 0

@@ -24,14 +24,13 @@ smoothing applied to every regressor, so the smoothing biases no coefficient.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import numpy as np
 
-from sav_offboard.frames import FloatArray
+from sav_offboard.frames import GRAVITY_M_S2, FloatArray
 
-GRAVITY_M_S2 = 9.80665
 BLOCK_S = 1.0
 """Length of the bootstrap's blocks, s."""
 BOOTSTRAP_RESAMPLES = 200
@@ -79,9 +78,9 @@ class LinearFit:
         return Estimate(value, float(min(low, value)), float(max(high, value)))
 
 
-def least_squares(x: FloatArray, y: FloatArray, dt_s: float, seed: int = 0) -> LinearFit:
-    """Least squares of y (n,) on x (n, k), with a moving-block bootstrap of the rows
-    (blocks of BLOCK_S at period dt_s, s). Raises FitError with fewer than 10 k rows."""
+def _plain_fit(x: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray, float]:
+    """Least squares of y (n,) on x (n, k) without intervals: beta, residuals, R^2.
+    Raises FitError with fewer than 10 k rows."""
     n, k = x.shape
     if n < 10 * k:
         raise FitError(f"{n} usable rows, fewer than the {10 * k} the fit needs")
@@ -89,6 +88,14 @@ def least_squares(x: FloatArray, y: FloatArray, dt_s: float, seed: int = 0) -> L
     resid = y - x @ beta
     ss_tot = float(np.sum((y - y.mean()) ** 2))
     r2 = 1.0 - float(resid @ resid) / ss_tot if ss_tot > 0 else math.nan
+    return np.asarray(beta, dtype=np.float64), resid, r2
+
+
+def least_squares(x: FloatArray, y: FloatArray, dt_s: float, seed: int = 0) -> LinearFit:
+    """Least squares of y (n,) on x (n, k), with a moving-block bootstrap of the rows
+    (blocks of BLOCK_S at period dt_s, s). Raises FitError with fewer than 10 k rows."""
+    n, k = x.shape
+    beta, resid, r2 = _plain_fit(x, y)
     block = max(1, round(BLOCK_S / dt_s))
     starts_max = max(1, n - block + 1)
     rng = np.random.default_rng(seed)
@@ -98,8 +105,24 @@ def least_squares(x: FloatArray, y: FloatArray, dt_s: float, seed: int = 0) -> L
         idx = (starts[:, None] + np.arange(block)[None, :]).ravel()
         idx = idx[idx < n][:n]
         samples[i], *_ = np.linalg.lstsq(x[idx], y[idx], rcond=None)
-    return LinearFit(np.asarray(beta, dtype=np.float64), samples, r2,
+    return LinearFit(beta, samples, r2,
                      float(np.sqrt(np.mean(resid**2))), n)
+
+
+def best_delay_fit(problems: Iterable[tuple[int, FloatArray, FloatArray]],
+                   dt_s: float) -> tuple[int, LinearFit]:
+    """Of the candidate problems (delay in rows, x (n, k), y (n,)), the delay whose fit
+    explains most (the highest R^2; the first of equals) and its fit with intervals: only
+    that one is bootstrapped."""
+    best: tuple[float, int, FloatArray, FloatArray] | None = None
+    for d, x, y in problems:
+        r2 = _plain_fit(x, y)[2]
+        score = 1.0 - r2 if math.isfinite(r2) else math.inf
+        if best is None or score < best[0]:
+            best = (score, d, x, y)
+    assert best is not None
+    _, d, x, y = best
+    return d, least_squares(x, y, dt_s)
 
 
 def smooth(x: FloatArray, dt_s: float) -> FloatArray:
@@ -158,19 +181,15 @@ def fit_attitude_lag(angle_rad: FloatArray, cmd_rad: FloatArray, mask: np.ndarra
     angle_rad, cmd_rad = smooth(angle_rad, dt_s), smooth(cmd_rad, dt_s)
     mask = _edges_out(mask, dt_s)
     n = len(angle_rad)
-    best: tuple[float, int, LinearFit] | None = None
-    for d in range(round(max_dead_time_s / dt_s) + 1):
+
+    def problem(d: int) -> tuple[int, FloatArray, FloatArray]:
         k = np.arange(max(d, 1), n - 1)
-        use = mask[k] & mask[k + 1] & mask[k - d]
-        k = k[use]
+        k = k[mask[k] & mask[k + 1] & mask[k - d]]
         x = np.stack([cmd_rad[k - d] - angle_rad[k], np.ones(len(k))], axis=1)
-        y = angle_rad[k + 1] - angle_rad[k]
-        fit = least_squares(x, y, dt_s)
-        sse = (1.0 - fit.r2) if math.isfinite(fit.r2) else math.inf
-        if best is None or sse < best[0]:
-            best = (sse, d, fit)
-    assert best is not None
-    _, d, fit = best
+        return d, x, angle_rad[k + 1] - angle_rad[k]
+
+    d, fit = best_delay_fit(
+        (problem(d) for d in range(round(max_dead_time_s / dt_s) + 1)), dt_s)
 
     def tau(b: FloatArray) -> float:
         a = float(b[0])
@@ -227,18 +246,17 @@ def fit_vertical(v_d_m_s: FloatArray, thrust_norm: FloatArray, tilt_cos: FloatAr
     with_volts = voltage_v is not None and bool(np.all(np.isfinite(voltage_v[use]))) and \
         float(np.std(voltage_v[use])) >= MIN_VOLTAGE_SPREAD_V
     v_ref = float(np.median(voltage_v[use])) if with_volts and voltage_v is not None else None
-    best: tuple[float, int, LinearFit] | None = None
-    for d in range(round(MAX_THRUST_DELAY_S / dt_s) + 1):
+    y = GRAVITY_M_S2 - a_d[use]
+
+    def problem(d: int) -> tuple[int, FloatArray, FloatArray]:
         tz = smooth(delayed(thrust_norm, d) * tilt_cos, dt_s)
         cols = [tz[use], vd[use]]
         if v_ref is not None and voltage_v is not None:
             cols.append(smooth(voltage_v - v_ref, dt_s)[use] * tz[use])
-        fit = least_squares(np.stack(cols, axis=1), GRAVITY_M_S2 - a_d[use], dt_s)
-        score = 1.0 - fit.r2 if math.isfinite(fit.r2) else math.inf
-        if best is None or score < best[0]:
-            best = (score, d, fit)
-    assert best is not None
-    _, d, fit = best
+        return d, np.stack(cols, axis=1), y
+
+    d, fit = best_delay_fit(
+        (problem(d) for d in range(round(MAX_THRUST_DELAY_S / dt_s) + 1)), dt_s)
 
     def hover(b: FloatArray) -> float:
         return GRAVITY_M_S2 / float(b[0]) if b[0] > 0 else math.nan

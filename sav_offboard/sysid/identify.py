@@ -14,8 +14,8 @@ from typing import Any
 
 import numpy as np
 
+from sav_offboard.frames import GRAVITY_M_S2
 from sav_offboard.sysid.fits import (
-    GRAVITY_M_S2,
     AttitudeLag,
     Horizontal,
     Latency,

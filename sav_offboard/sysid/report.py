@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from sav_offboard.frames import GRAVITY_M_S2
 from sav_offboard.sysid.fits import Estimate
 from sav_offboard.sysid.identify import Identification
 from sav_offboard.sysid.series import DT_S, FlightSeries
@@ -159,14 +160,14 @@ def figure(ident: Identification, series: Sequence[FlightSeries], path: Path) ->
         ax.set_title(f"{name}: R^2 {lag.fit.r2:.2f} (of one step's change)", fontsize=9)
         ax.legend(loc="upper right", fontsize=8)
     v = ident.vertical
-    k = 9.80665 / v.hover_thrust_norm.value
+    k = GRAVITY_M_S2 / v.hover_thrust_norm.value
     tz = s.thrust_norm * np.cos(s.roll_rad) * np.cos(s.pitch_rad)
     from sav_offboard.sysid.fits import delayed, derivative, smooth
 
     a_d = derivative(smooth(s.v_ned_m_s[:, 2], DT_S), DT_S)
     tz_d = smooth(delayed(tz, round(v.thrust_delay_s / DT_S)), DT_S)
     fitted = k * tz_d + v.drag_d_per_s.value * smooth(s.v_ned_m_s[:, 2], DT_S)
-    axes[2].plot(t, np.where(s.air, 9.80665 - a_d, np.nan), lw=0.6, label="g - a_d, logged")
+    axes[2].plot(t, np.where(s.air, GRAVITY_M_S2 - a_d, np.nan), lw=0.6, label="g - a_d, logged")
     axes[2].plot(t, np.where(s.air, fitted, np.nan), lw=0.8,
                  label=f"model, hover thrust {v.hover_thrust_norm.value:.3f}")
     axes[2].set_ylabel("m/s^2")
